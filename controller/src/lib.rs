@@ -1,0 +1,1 @@
+//! The docking chaser's brain: vision, pose, guidance. Knows no simulator.

@@ -1,0 +1,1 @@
+//! docksim library
