@@ -1,1 +1,7 @@
-//! docksim library
+//! docksim: the simulator of the visual docking testbed and its CLI. This crate owns the
+//! scene files (and, as they land, the Rapier world, the wgpu renderer and the episodes);
+//! it depends on `controller`, never the reverse.
+
+pub mod scene;
+
+pub use scene::{Scene, SceneError};

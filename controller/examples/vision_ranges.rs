@@ -1,0 +1,149 @@
+//! Where the whole chain (frame → vision → P3P → pose) works, on synthetic frames drawn by
+//! the CPU ray caster: single-axis sweeps of X, Y, Z and each angle from the rest pose, and
+//! the success rate over random poses of the motion range.
+//!
+//! `cargo run --release -p controller --example vision_ranges -- [--rest-x MM] [--elevation DEG] [--out FILE]`
+//!
+//! A frame counts as right when `locate` succeeds and the pose is within the paper's
+//! experimental errors (1.5 mm per axis, 0.5°; Fig. 15).
+
+use controller::Locator;
+use controller::camera::Camera;
+use controller::gear::{GearGeometry, GearPose};
+use controller::pose::PoseConfig;
+use controller::synthetic::SyntheticFrame;
+use controller::vision::{Frame, VisionConfig};
+use glam::DVec3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let rest_x: f64 = arg(&args, "--rest-x").map_or(400.0, |v| v.parse().expect("mm"));
+    let elevation: f64 = arg(&args, "--elevation").map_or(20.0, |v| v.parse().expect("deg"));
+    let random_n: usize = arg(&args, "--random").map_or(200, |v| v.parse().expect("count"));
+    let cam = Camera {
+        elevation_deg: elevation,
+        ..Camera::default()
+    };
+    let gear = GearGeometry::default();
+    let rest = DVec3::new(rest_x, 0.0, -111.2);
+    let mut loc =
+        Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
+    let draw = SyntheticFrame::default();
+    let mut ok = |truth: &GearPose| -> Result<(), String> {
+        let img = draw.draw(&cam, &gear, truth).map_err(|e| e.to_string())?;
+        let l = loc
+            .locate(&Frame::from_rgba(&img), None)
+            .map_err(|e| e.to_string())?;
+        let (dp, da) = l.pose().error_to(truth);
+        if dp < 1.5 && da < 0.5 {
+            Ok(())
+        } else {
+            Err(format!("error {dp:.2} mm {da:.2} deg"))
+        }
+    };
+    let mut sweeps = serde_json::Map::new();
+    for (name, unit, step, max) in [
+        ("x", "mm", 2.0, 200.0),
+        ("y", "mm", 1.0, 150.0),
+        ("z", "mm", 1.0, 100.0),
+        ("roll", "deg", 0.5, 89.5),
+        ("pitch", "deg", 0.5, 89.5),
+        ("yaw", "deg", 0.5, 89.5),
+    ] {
+        let pose = |v: f64| {
+            let mut p = GearPose {
+                position_mm: rest,
+                ..GearPose::default()
+            };
+            match name {
+                "x" => p.position_mm.x += v,
+                "y" => p.position_mm.y += v,
+                "z" => p.position_mm.z += v,
+                "roll" => p.roll_deg = v,
+                "pitch" => p.pitch_deg = v,
+                _ => p.yaw_deg = v,
+            }
+            p
+        };
+        let mut ends = [0.0f64; 2];
+        let mut why = [String::new(), String::new()];
+        for (k, dir) in [-1.0f64, 1.0].into_iter().enumerate() {
+            let mut v = 0.0;
+            loop {
+                let next = v + dir * step;
+                if next.abs() > max {
+                    why[k] = "end of sweep".into();
+                    break;
+                }
+                match ok(&pose(next)) {
+                    Ok(()) => v = next,
+                    Err(e) => {
+                        why[k] = e;
+                        break;
+                    }
+                }
+            }
+            ends[k] = v;
+        }
+        sweeps.insert(
+            name.into(),
+            json!({ "unit": unit, "range": ends, "fails_beyond": why }),
+        );
+        eprintln!("{name}: {ends:?} ({why:?})");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut good = 0;
+    let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
+    for _ in 0..random_n {
+        let truth = GearPose {
+            position_mm: rest
+                + DVec3::new(
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-19.0..19.0),
+                ),
+            roll_deg: rng.random_range(-10.0..10.0),
+            pitch_deg: rng.random_range(-10.0..10.0),
+            yaw_deg: rng.random_range(-10.0..10.0),
+        };
+        match ok(&truth) {
+            Ok(()) => good += 1,
+            Err(e) => {
+                *failures
+                    .entry(e.split(':').next().unwrap_or("").to_string())
+                    .or_default() += 1
+            }
+        }
+    }
+    eprintln!("random: {good}/{random_n} right; failures {failures:?}");
+    let doc = json!({
+        "command": format!("cargo run --release -p controller --example vision_ranges -- --rest-x {rest_x} --elevation {elevation}"),
+        "rest_position_mm": [rest.x, rest.y, rest.z],
+        "camera_elevation_deg": elevation,
+        "criterion_right": "locate succeeds and the pose is within 1.5 mm per axis and 0.5 deg (paper Fig. 15)",
+        "single_axis_sweeps": sweeps,
+        "random_motion_range": {
+            "poses": random_n,
+            "range": "rest +/- 30 mm in X and Y, +/- 19 mm in Z, roll/pitch/yaw uniform in +/- 10 deg",
+            "right": good,
+            "failures": failures,
+        }
+    });
+    let text = serde_json::to_string_pretty(&doc).expect("json");
+    if let Some(path) = arg(&args, "--out") {
+        std::fs::write(&path, text + "\n").expect("write");
+        eprintln!("wrote {path}");
+    } else {
+        println!("{text}");
+    }
+}

@@ -1,0 +1,336 @@
+//! The paper's first image-processing steps (III-B, Fig. 9), written for speed: RGB to grey
+//! on a decimated grid, morphological closing (which removes dark specks smaller than the
+//! structuring element), binarization (Otsu or a fixed level) and edge extraction on the
+//! binary image. Working on a grid `downsample` times coarser makes the whole-frame steps
+//! cost a few hundred microseconds; [`super::tires`] then measures each tire at full
+//! resolution inside its own box.
+
+use super::frame::Frame;
+
+/// A grey image on the decimated grid. Pixel (i, j) covers full-resolution pixels
+/// `[i·s, (i+1)·s) × [j·s, (j+1)·s)`.
+#[derive(Debug, Clone, Default)]
+pub struct Grid {
+    /// Width, grid cells.
+    pub width: usize,
+    /// Height, grid cells.
+    pub height: usize,
+    /// Cell size in full-resolution pixels.
+    pub scale: usize,
+    /// Row-major values.
+    pub data: Vec<u8>,
+}
+
+impl Grid {
+    /// Value at (x, y).
+    #[inline(always)]
+    pub fn at(&self, x: usize, y: usize) -> u8 {
+        self.data[y * self.width + x]
+    }
+}
+
+/// Grey levels of `frame` on a grid of cells `scale` pixels wide: each cell's value is the
+/// mean of two samples on the cell's middle row, at a quarter and three quarters of its
+/// width (one sample when `scale` is 1). Reading one row in `scale` keeps this step within
+/// the memory bandwidth budget of a 1280×1024 frame. Reuses `out`'s allocation.
+pub fn decimate_gray(frame: &Frame<'_>, scale: usize, out: &mut Grid) {
+    let scale = scale.max(1);
+    let w = frame.width() as usize / scale;
+    let h = frame.height() as usize / scale;
+    out.width = w;
+    out.height = h;
+    out.scale = scale;
+    out.data.clear();
+    out.data.reserve(w * h);
+    let c = frame.format().channels();
+    let stride = frame.width() as usize * c;
+    let data = frame.data();
+    let luma = |p: &[u8]| -> u32 {
+        if c == 1 {
+            256 * p[0] as u32
+        } else {
+            77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
+        }
+    };
+    if scale == 1 {
+        for y in 0..h {
+            let row = &data[y * stride..(y + 1) * stride];
+            out.data.extend(
+                row.chunks_exact(c)
+                    .take(w)
+                    .map(|p| ((luma(p) + 128) >> 8) as u8),
+            );
+        }
+        return;
+    }
+    let (o1, o2, mid) = (scale / 4, (3 * scale) / 4, scale / 2);
+    for j in 0..h {
+        let row = &data[(j * scale + mid) * stride..(j * scale + mid + 1) * stride];
+        for i in 0..w {
+            let (x1, x2) = ((i * scale + o1) * c, (i * scale + o2) * c);
+            let sum = luma(&row[x1..x1 + c]) + luma(&row[x2..x2 + c]);
+            out.data.push(((sum + 256) >> 9) as u8);
+        }
+    }
+}
+
+/// Grey-level closing (dilation then erosion) with a square of side `2·radius + 1`, in
+/// place. Dark features narrower than the square are filled in; larger ones keep their
+/// shape. `tmp` is scratch.
+pub fn close(grid: &mut Grid, radius: usize, tmp: &mut Vec<u8>) {
+    if radius == 0 || grid.width == 0 || grid.height == 0 {
+        return;
+    }
+    filter(grid, radius, tmp, u8::max);
+    filter(grid, radius, tmp, u8::min);
+}
+
+/// Separable running max or min over a (2r+1)² square, clamped at the borders.
+fn filter<F: Fn(u8, u8) -> u8 + Copy>(grid: &mut Grid, r: usize, tmp: &mut Vec<u8>, op: F) {
+    let (w, h) = (grid.width, grid.height);
+    tmp.clear();
+    tmp.resize(w * h, 0);
+    for y in 0..h {
+        let row = &grid.data[y * w..(y + 1) * w];
+        let out = &mut tmp[y * w..(y + 1) * w];
+        out.copy_from_slice(row);
+        for d in 1..=r.min(w.saturating_sub(1)) {
+            for x in 0..w - d {
+                out[x] = op(out[x], row[x + d]);
+            }
+            for x in d..w {
+                out[x] = op(out[x], row[x - d]);
+            }
+        }
+    }
+    for y in 0..h {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(h - 1);
+        let out = &mut grid.data[y * w..(y + 1) * w];
+        out.copy_from_slice(&tmp[y * w..(y + 1) * w]);
+        for yy in lo..=hi {
+            let src = &tmp[yy * w..(yy + 1) * w];
+            for (o, &v) in out.iter_mut().zip(src) {
+                *o = op(*o, v);
+            }
+        }
+    }
+}
+
+/// Histogram statistics of a grey image: Otsu's threshold and the two classes' means.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Levels {
+    /// Otsu's threshold: values `<= threshold` are the dark class.
+    pub threshold: u8,
+    /// Mean of the dark class.
+    pub dark_mean: f64,
+    /// Mean of the bright class.
+    pub bright_mean: f64,
+    /// Smallest value.
+    pub min: u8,
+    /// Largest value.
+    pub max: u8,
+}
+
+/// Otsu's threshold of `data` (maximum between-class variance), with the class means.
+pub fn otsu(data: &[u8]) -> Levels {
+    // Four interleaved histograms break the store-to-load dependency on equal values.
+    let mut h4 = [[0u32; 256]; 4];
+    let chunks = data.chunks_exact(4);
+    let rest = chunks.remainder();
+    for q in chunks {
+        h4[0][q[0] as usize] += 1;
+        h4[1][q[1] as usize] += 1;
+        h4[2][q[2] as usize] += 1;
+        h4[3][q[3] as usize] += 1;
+    }
+    for &v in rest {
+        h4[0][v as usize] += 1;
+    }
+    let mut hist = [0u64; 256];
+    for (i, n) in hist.iter_mut().enumerate() {
+        *n = h4.iter().map(|h| h[i] as u64).sum();
+    }
+    levels_from_histogram(&hist)
+}
+
+/// [`otsu`] on a ready histogram.
+pub fn levels_from_histogram(hist: &[u64; 256]) -> Levels {
+    let total: u64 = hist.iter().sum();
+    let sum: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| i as f64 * n as f64)
+        .sum();
+    let min = hist.iter().position(|&n| n > 0).unwrap_or(0) as u8;
+    let max = hist.iter().rposition(|&n| n > 0).unwrap_or(0) as u8;
+    let (mut best, mut best_t) = (-1.0f64, min);
+    let (mut w0, mut s0) = (0u64, 0.0f64);
+    for (t, &n) in hist.iter().enumerate().take(255) {
+        w0 += n;
+        s0 += t as f64 * n as f64;
+        let w1 = total - w0;
+        if w0 == 0 || w1 == 0 {
+            continue;
+        }
+        let m0 = s0 / w0 as f64;
+        let m1 = (sum - s0) / w1 as f64;
+        let var = w0 as f64 * w1 as f64 * (m0 - m1) * (m0 - m1);
+        if var > best {
+            best = var;
+            best_t = t as u8;
+        }
+    }
+    let (mut n0, mut s0) = (0u64, 0.0);
+    for (i, &n) in hist.iter().enumerate().take(best_t as usize + 1) {
+        n0 += n;
+        s0 += i as f64 * n as f64;
+    }
+    let n1 = total - n0;
+    let dark_mean = if n0 > 0 {
+        s0 / n0 as f64
+    } else {
+        best_t as f64
+    };
+    let bright_mean = if n1 > 0 {
+        (sum - s0) / n1 as f64
+    } else {
+        best_t as f64
+    };
+    Levels {
+        threshold: best_t,
+        dark_mean,
+        bright_mean,
+        min,
+        max,
+    }
+}
+
+/// Binary mask (1 = dark, the tires' class) of `grid` at `threshold`, into `mask`.
+pub fn binarize_dark(grid: &Grid, threshold: u8, mask: &mut Vec<u8>) {
+    mask.clear();
+    mask.extend(grid.data.iter().map(|&v| u8::from(v <= threshold)));
+}
+
+/// Edge pixels of a binary mask: set pixels with a 4-neighbour unset or outside the image.
+/// Returns a mask of the same size (1 = edge).
+pub fn edges(mask: &[u8], width: usize, height: usize, out: &mut Vec<u8>) {
+    out.clear();
+    out.resize(width * height, 0);
+    for y in 0..height {
+        for x in 0..width {
+            let i = y * width + x;
+            if mask[i] == 0 {
+                continue;
+            }
+            let border = x == 0 || y == 0 || x + 1 == width || y + 1 == height;
+            out[i] = u8::from(
+                border
+                    || mask[i - 1] == 0
+                    || mask[i + 1] == 0
+                    || mask[i - width] == 0
+                    || mask[i + width] == 0,
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::frame::PixelFormat;
+    use proptest::prelude::*;
+
+    fn naive_close(g: &Grid, r: usize) -> Vec<u8> {
+        let (w, h) = (g.width as isize, g.height as isize);
+        let at = |d: &Vec<u8>, x: isize, y: isize| {
+            d[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize]
+        };
+        let win = |d: &Vec<u8>, op: fn(u8, u8) -> u8| {
+            let mut out = d.clone();
+            for y in 0..h {
+                for x in 0..w {
+                    let mut v = at(d, x, y);
+                    for dy in -(r as isize)..=r as isize {
+                        for dx in -(r as isize)..=r as isize {
+                            // Clamped neighbourhood: only positions inside the image.
+                            let (xx, yy) = (x + dx, y + dy);
+                            if xx >= 0 && yy >= 0 && xx < w && yy < h {
+                                v = op(v, at(d, xx, yy));
+                            }
+                        }
+                    }
+                    out[(y * w + x) as usize] = v;
+                }
+            }
+            out
+        };
+        win(&win(&g.data, u8::max), u8::min)
+    }
+
+    proptest! {
+        #[test]
+        fn closing_matches_naive(w in 1usize..12, h in 1usize..12, r in 0usize..3, seed in any::<u64>()) {
+            let mut s = seed;
+            let data: Vec<u8> = (0..w * h).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); (s >> 56) as u8 }).collect();
+            let mut g = Grid { width: w, height: h, scale: 1, data };
+            let want = if r == 0 { g.data.clone() } else { naive_close(&g, r) };
+            close(&mut g, r, &mut Vec::new());
+            prop_assert_eq!(g.data, want);
+        }
+
+        #[test]
+        fn otsu_separates_two_levels(a in 0u8..100, b in 150u8..=255, na in 1usize..500, nb in 1usize..500) {
+            let mut data = vec![a; na];
+            data.extend(std::iter::repeat_n(b, nb));
+            let l = otsu(&data);
+            prop_assert!(l.threshold >= a && l.threshold < b);
+            prop_assert!((l.dark_mean - a as f64).abs() < 1e-9 && (l.bright_mean - b as f64).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn closing_fills_small_dark_specks_only() {
+        let mut data = vec![200u8; 20 * 20];
+        data[5 * 20 + 5] = 0; // a one-cell speck
+        for y in 10..16 {
+            for x in 10..16 {
+                data[y * 20 + x] = 0; // a 6×6 blob
+            }
+        }
+        let mut g = Grid {
+            width: 20,
+            height: 20,
+            scale: 1,
+            data,
+        };
+        close(&mut g, 1, &mut Vec::new());
+        assert_eq!(g.at(5, 5), 200);
+        assert_eq!(g.at(12, 12), 0);
+        assert_eq!(g.at(10, 10), 0);
+    }
+
+    #[test]
+    fn decimation_averages_samples() {
+        let img = vec![100u8; 16 * 8];
+        let f = Frame::new(16, 8, PixelFormat::Gray8, &img).unwrap();
+        let mut g = Grid::default();
+        decimate_gray(&f, 4, &mut g);
+        assert_eq!((g.width, g.height), (4, 2));
+        assert!(g.data.iter().all(|&v| v == 100));
+    }
+
+    #[test]
+    fn edges_of_a_square() {
+        let mut mask = vec![0u8; 25];
+        for y in 1..4 {
+            for x in 1..4 {
+                mask[y * 5 + x] = 1;
+            }
+        }
+        let mut e = Vec::new();
+        edges(&mask, 5, 5, &mut e);
+        assert_eq!(e.iter().map(|&v| v as usize).sum::<usize>(), 8);
+        assert_eq!(e[2 * 5 + 2], 0);
+    }
+}

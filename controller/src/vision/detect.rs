@@ -1,0 +1,217 @@
+//! The detector: one call from a frame to four labelled tires and the keypoints A, B, C.
+
+use glam::DVec2;
+use serde::Serialize;
+
+use super::binary::{self, Grid};
+use super::config::{Threshold, VisionConfig};
+use super::frame::Frame;
+use super::tires::{self, TireBlob};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::gear::GearGeometry;
+
+/// What the vision found in one frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Detection {
+    /// The four tires in [`crate::gear::TireId::ALL`] order (front right, front left, B, C).
+    pub tires: [TireBlob; 4],
+    /// Keypoints A (midpoint of the front pair's centroids), B, C, pixels.
+    pub keypoints_px: [DVec2; 3],
+    /// How many blobs passed the outline test.
+    pub candidates: usize,
+    /// True when the front pair was one blob (seen at a slant, one tire behind the other):
+    /// `tires[0]` and `tires[1]` are then that blob, and A is its centroid.
+    pub front_merged: bool,
+    /// The binarization threshold used, grey level.
+    pub threshold: u8,
+}
+
+/// Reusable detector: owns its scratch buffers so that a frame allocates almost nothing.
+#[derive(Debug)]
+pub struct TireDetector {
+    config: VisionConfig,
+    camera: Camera,
+    gear: GearGeometry,
+    grid: Grid,
+    tmp: Vec<u8>,
+    mask: Vec<u8>,
+    edges: Vec<u8>,
+    labels: Vec<u32>,
+    parent: Vec<u32>,
+    row: Vec<u8>,
+}
+
+impl TireDetector {
+    /// A detector with these settings for this camera and gear (all validated).
+    pub fn new(config: VisionConfig, camera: Camera, gear: GearGeometry) -> Result<Self> {
+        config.validate("vision")?;
+        camera.validate("camera")?;
+        gear.validate("gear")?;
+        Ok(Self {
+            config,
+            camera,
+            gear,
+            grid: Grid::default(),
+            tmp: Vec::new(),
+            mask: Vec::new(),
+            edges: Vec::new(),
+            labels: Vec::new(),
+            parent: Vec::new(),
+            row: Vec::new(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &VisionConfig {
+        &self.config
+    }
+
+    /// Every blob that passes the outline test, measured at full resolution, largest first.
+    pub fn candidates(&mut self, frame: &Frame<'_>) -> Result<(Vec<TireBlob>, u8)> {
+        let cfg = self.config;
+        let s = cfg.downsample as usize;
+        if (frame.width() as usize) < 8 * s || (frame.height() as usize) < 8 * s {
+            return Err(Error::BadFrame(format!(
+                "{}×{} is too small to hold a landing gear (need at least {}×{})",
+                frame.width(),
+                frame.height(),
+                8 * s,
+                8 * s
+            )));
+        }
+        binary::decimate_gray(frame, s, &mut self.grid);
+        binary::close(&mut self.grid, cfg.closing_radius as usize, &mut self.tmp);
+        let levels = binary::otsu(&self.grid.data);
+        if levels.bright_mean - levels.dark_mean < cfg.min_contrast as f64 {
+            return Err(Error::NoContrast {
+                min: levels.min,
+                max: levels.max,
+            });
+        }
+        let threshold = match cfg.threshold {
+            Threshold::Otsu => levels.threshold,
+            Threshold::Fixed(t) => t,
+        };
+        let (w, h) = (self.grid.width, self.grid.height);
+        binary::binarize_dark(&self.grid, threshold, &mut self.mask);
+        binary::edges(&self.mask, w, h, &mut self.edges);
+        let comps = tires::components(
+            &self.mask,
+            &self.edges,
+            w,
+            h,
+            &mut self.labels,
+            &mut self.parent,
+        );
+        // (component index or usize::MAX for a split piece, blob)
+        let mut accepted: Vec<(usize, TireBlob)> = Vec::new();
+        for (k, c) in comps.iter().enumerate() {
+            if tires::outline_reject(c, &self.grid, &cfg, true).is_some() {
+                continue;
+            }
+            let label = k as u32 + 1;
+            if let Some(b) = tires::measure(
+                frame,
+                &self.grid,
+                &self.labels,
+                label,
+                c,
+                &levels,
+                &mut self.row,
+            ) {
+                accepted.push((k, b));
+            }
+        }
+        if accepted.len() < 4 {
+            self.split_merged(frame, &comps, &levels, threshold, &mut accepted);
+        }
+        let mut blobs: Vec<TireBlob> = accepted.into_iter().map(|(_, b)| b).collect();
+        blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
+        Ok((blobs, threshold))
+    }
+
+    /// Fewer than four tires stood apart: tries to split the largest blobs into touching
+    /// tires (see [`tires::split`]); a split that yields two or more tire-sized pieces
+    /// replaces its blob.
+    fn split_merged(
+        &mut self,
+        frame: &Frame<'_>,
+        comps: &[tires::Component],
+        levels: &binary::Levels,
+        threshold: u8,
+        accepted: &mut Vec<(usize, TireBlob)>,
+    ) {
+        let cfg = self.config;
+        let (w, h) = (self.grid.width, self.grid.height);
+        let min_cells = {
+            let side = (cfg.min_tire_size_px / self.grid.scale as f64).ceil() as u32;
+            (side * side / 4).max(4)
+        };
+        let mut order: Vec<usize> = (0..comps.len())
+            .filter(|&k| comps[k].area() >= 2 * min_cells && !comps[k].touches_border(w, h))
+            .collect();
+        order.sort_by_key(|&k| std::cmp::Reverse(comps[k].area()));
+        // The closing bridges the narrow gap between touching tires: split on the frame's
+        // grey grid before it, thresholded alike.
+        let mut raw = Grid::default();
+        binary::decimate_gray(frame, self.grid.scale, &mut raw);
+        let dark: Vec<bool> = raw.data.iter().map(|&v| v <= threshold).collect();
+        let mut next = comps.len() as u32 + 1;
+        for k in order.into_iter().take(4) {
+            if accepted.len() >= 4 {
+                break;
+            }
+            let Some(pieces) = tires::split(
+                &comps[k],
+                k as u32 + 1,
+                &dark,
+                &mut self.labels,
+                w,
+                tires::SplitOptions {
+                    first_label: next,
+                    max_erosions: 8,
+                    min_cells,
+                },
+            ) else {
+                continue;
+            };
+            let mut found = Vec::new();
+            for (j, p) in pieces.iter().enumerate() {
+                if tires::outline_reject(p, &self.grid, &cfg, false).is_some() {
+                    continue;
+                }
+                let label = next + j as u32;
+                if let Some(b) = tires::measure(
+                    frame,
+                    &self.grid,
+                    &self.labels,
+                    label,
+                    p,
+                    levels,
+                    &mut self.row,
+                ) {
+                    found.push((usize::MAX, TireBlob { split: true, ..b }));
+                }
+            }
+            next += pieces.len() as u32;
+            if found.len() >= 2 {
+                accepted.retain(|(c, _)| *c != k);
+                accepted.extend(found);
+            }
+        }
+    }
+
+    /// Finds the four tires and the keypoints A, B, C.
+    pub fn detect(&mut self, frame: &Frame<'_>) -> Result<Detection> {
+        let (blobs, threshold) = self.candidates(frame)?;
+        let (order, keypoints_px, front_merged) = tires::label(&blobs, &self.camera, &self.gear)?;
+        Ok(Detection {
+            tires: order.map(|i| blobs[i]),
+            keypoints_px,
+            candidates: blobs.len(),
+            front_merged,
+            threshold,
+        })
+    }
+}

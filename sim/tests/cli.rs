@@ -1,0 +1,145 @@
+//! The `docksim` command line: `locate` on the shipped frames, and its errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_owned()
+}
+
+fn docksim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_docksim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("runs")
+}
+
+fn locate_json(image: &str) -> serde_json::Value {
+    let out = docksim(&["locate", image, "--scene", "scenes/z-motion.json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+#[test]
+fn locate_prints_keypoints_and_pose() {
+    // scenes/frames/README.md gives the true poses.
+    for (image, truth) in [
+        (
+            "scenes/frames/rest.png",
+            [400.0, 0.0, -111.2, 0.0, 0.0, 0.0],
+        ),
+        (
+            "scenes/frames/compound.png",
+            [415.0, -12.0, -98.0, 4.0, -6.0, 8.0],
+        ),
+    ] {
+        let v = locate_json(image);
+        for k in ["A", "B", "C"] {
+            let p = &v["keypoints_px"][k];
+            assert!(
+                p[0].as_f64().is_some() && p[1].as_f64().is_some(),
+                "{image}: {k}"
+            );
+        }
+        let pose = &v["pose"];
+        let keys = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"];
+        for (key, want) in keys.iter().zip(truth) {
+            let got = pose[key].as_f64().unwrap_or(f64::NAN);
+            let tol = if key.ends_with("_mm") { 0.5 } else { 0.2 };
+            assert!(
+                (got - want).abs() < tol,
+                "{image}: {key} = {got}, truth {want}"
+            );
+        }
+        assert!(
+            v["selection"]["candidates"]
+                .as_array()
+                .is_some_and(|c| !c.is_empty())
+        );
+    }
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = docksim(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{args:?} should fail");
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(out.stdout.is_empty(), "{args:?}: printed a result");
+}
+
+#[test]
+fn bad_images_exit_non_zero_with_a_clear_message() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let scene = "scenes/z-motion.json";
+    let path = |n: &str| dir.path().join(n).display().to_string();
+    fails_with(
+        &["locate", "no/such.png", "--scene", scene],
+        "cannot read the image",
+    );
+    std::fs::write(path("empty.png"), b"").expect("write");
+    fails_with(&["locate", &path("empty.png"), "--scene", scene], "empty");
+    std::fs::write(path("text.png"), b"this is not an image").expect("write");
+    fails_with(
+        &["locate", &path("text.png"), "--scene", scene],
+        "not a PNG or JPEG",
+    );
+    image::RgbaImage::new(1, 1)
+        .save(path("one.png"))
+        .expect("write");
+    fails_with(&["locate", &path("one.png"), "--scene", scene], "1×1");
+    for (name, v) in [("black.png", 0u8), ("white.png", 255u8)] {
+        image::GrayImage::from_pixel(1280, 1024, image::Luma([v]))
+            .save(path(name))
+            .expect("write");
+        fails_with(&["locate", &path(name), "--scene", scene], "not found");
+    }
+    let mut s = 12345u64;
+    let noise = image::GrayImage::from_fn(1280, 1024, |_, _| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        image::Luma([s as u8])
+    });
+    noise.save(path("noise.png")).expect("write");
+    fails_with(
+        &["locate", &path("noise.png"), "--scene", scene],
+        "not found",
+    );
+}
+
+#[test]
+fn bad_scenes_name_the_field() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let text = std::fs::read_to_string(root().join("scenes/z-motion.json")).expect("scene");
+    let bad = dir.path().join("bad.json");
+    std::fs::write(
+        &bad,
+        text.replace("\"fx_px\": 1250.0", "\"fx_px\": -1250.0"),
+    )
+    .expect("write");
+    let bad = bad.display().to_string();
+    fails_with(
+        &["locate", "scenes/frames/rest.png", "--scene", &bad],
+        "camera.fx_px",
+    );
+    fails_with(
+        &[
+            "locate",
+            "scenes/frames/rest.png",
+            "--scene",
+            "no/scene.json",
+        ],
+        "cannot read the scene",
+    );
+}

@@ -1,0 +1,196 @@
+//! Frames to pose, end to end on synthetic frames drawn by the controller's CPU ray caster
+//! (the wgpu renderer comes later): keypoints within 0.5 px of the true projected tire
+//! midpoints over yawed, rolled and pitched gear, and the pose they give.
+
+use controller::camera::Camera;
+use controller::gear::{GearGeometry, GearPose};
+use controller::pose::{PoseConfig, refine};
+use controller::synthetic::SyntheticFrame;
+use controller::vision::{Frame, VisionConfig};
+use controller::{Error, Locator};
+use glam::DVec3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn locator() -> Locator {
+    Locator::new(
+        Camera::default(),
+        GearGeometry::default(),
+        VisionConfig::default(),
+        PoseConfig::default(),
+    )
+    .expect("valid")
+}
+
+fn check(loc: &mut Locator, truth: &GearPose) -> (f64, f64, f64) {
+    let (cam, gear) = (*loc.camera(), *loc.gear());
+    let img = SyntheticFrame::default()
+        .draw(&cam, &gear, truth)
+        .expect("draws");
+    let got = loc
+        .locate(&Frame::from_rgba(&img), None)
+        .unwrap_or_else(|e| panic!("{truth:?}: {e}"));
+    let want = refine::projected_keypoints(&cam, &gear, truth).expect("projects");
+    let kp_err = got
+        .keypoints_px
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max);
+    let (dp, da) = got.pose().error_to(truth);
+    (kp_err, dp, da)
+}
+
+#[test]
+fn keypoints_within_half_a_pixel_over_attitudes() {
+    let mut loc = locator();
+    let rest = DVec3::new(400.0, 0.0, -111.2);
+    let mut cases = vec![GearPose {
+        position_mm: rest,
+        ..GearPose::default()
+    }];
+    for a in [-12.0, -6.0, 6.0, 12.0] {
+        cases.push(GearPose {
+            position_mm: rest,
+            yaw_deg: a,
+            ..GearPose::default()
+        });
+        cases.push(GearPose {
+            position_mm: rest,
+            roll_deg: a,
+            ..GearPose::default()
+        });
+        cases.push(GearPose {
+            position_mm: rest,
+            pitch_deg: a,
+            ..GearPose::default()
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    // In this camera's view a front tire's image touches a rear one's once offsets and
+    // angles add up (results/vision_ranges.json); the vision then refuses the frame
+    // (tested below). Random combined poses are drawn over the motion range and kept
+    // where the four silhouettes stand apart by a few pixels.
+    let fixed = cases.len();
+    while cases.len() < fixed + 10 {
+        let truth = GearPose {
+            position_mm: rest
+                + DVec3::new(
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-19.0..19.0),
+                ),
+            roll_deg: rng.random_range(-10.0..10.0),
+            pitch_deg: rng.random_range(-10.0..10.0),
+            yaw_deg: rng.random_range(-10.0..10.0),
+        };
+        if refine::tires_apart(loc.camera(), loc.gear(), &truth, 8.0).expect("projects") {
+            cases.push(truth);
+        }
+    }
+    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    for truth in &cases {
+        let (kp, dp, da) = check(&mut loc, truth);
+        assert!(kp < 0.5, "{truth:?}: keypoint error {kp:.3} px");
+        worst = (worst.0.max(kp), worst.1.max(dp), worst.2.max(da));
+    }
+    eprintln!(
+        "worst over {} frames: keypoints {:.3} px, position {:.3} mm, angles {:.3} deg",
+        cases.len(),
+        worst.0,
+        worst.1,
+        worst.2
+    );
+    // Clean frames: the pose is far inside the paper's experimental errors (1.5 mm, 0.5°).
+    assert!(worst.1 < 1.5 && worst.2 < 0.5, "{worst:?}");
+}
+
+#[test]
+fn front_pair_seen_as_one_blob_still_gives_the_pose() {
+    // Yawed beyond about 18°, one front tire hides behind the other: A is then the
+    // centroid of their union, corrected by the model.
+    let mut loc = locator();
+    for yaw in [-40.0, -25.0, 25.0, 40.0] {
+        let truth = GearPose {
+            position_mm: DVec3::new(400.0, 0.0, -111.2),
+            yaw_deg: yaw,
+            ..GearPose::default()
+        };
+        let (kp, dp, da) = check(&mut loc, &truth);
+        assert!(
+            kp < 0.5 && dp < 1.5 && da < 0.5,
+            "yaw {yaw}: {kp:.3} px, {dp:.3} mm, {da:.3} deg"
+        );
+    }
+}
+
+#[test]
+fn touching_front_and_rear_tires_are_refused_not_misread() {
+    // A front tire's image touching a rear one's: three blobs that are not a gear's.
+    let mut loc = locator();
+    let truth = GearPose {
+        position_mm: DVec3::new(400.0, 0.0, -111.2),
+        roll_deg: 28.0,
+        ..GearPose::default()
+    };
+    let img = SyntheticFrame::default()
+        .draw(loc.camera(), loc.gear(), &truth)
+        .expect("draws");
+    match loc.locate(&Frame::from_rgba(&img), None) {
+        Err(e) => assert!(e.is_no_target(), "{e}"),
+        Ok(l) => {
+            let (dp, da) = l.pose().error_to(&truth);
+            assert!(
+                dp < 1.5 && da < 0.5,
+                "a pose was returned, and it is wrong: {dp} mm {da} deg"
+            );
+        }
+    }
+}
+
+#[test]
+fn missing_tires_are_no_target() {
+    // Shrink the tires until they fall under the size threshold: a gear too far away.
+    let mut loc = locator();
+    let far = GearPose {
+        position_mm: DVec3::new(4000.0, 0.0, -1400.0),
+        ..GearPose::default()
+    };
+    let img = SyntheticFrame::default()
+        .draw(loc.camera(), loc.gear(), &far)
+        .expect("draws");
+    let e = loc
+        .locate(&Frame::from_rgba(&img), None)
+        .expect_err("too small to see");
+    assert!(e.is_no_target(), "{e}");
+    // Paint over 1 to 4 tires of a good frame.
+    let rest = GearPose {
+        position_mm: DVec3::new(400.0, 0.0, -111.2),
+        ..GearPose::default()
+    };
+    let clean = SyntheticFrame::default()
+        .draw(loc.camera(), loc.gear(), &rest)
+        .expect("draws");
+    let found = loc
+        .locate(&Frame::from_rgba(&clean), None)
+        .expect("clean frame");
+    for hidden in 1..=4 {
+        let mut img = clean.clone();
+        for t in &found.detection.tires[..hidden] {
+            let [x0, y0, x1, y1] = t.bbox_px;
+            for y in y0.saturating_sub(3)..(y1 + 3).min(img.height()) {
+                for x in x0.saturating_sub(3)..(x1 + 3).min(img.width()) {
+                    img.put_pixel(x, y, image::Rgba([225, 225, 225, 255]));
+                }
+            }
+        }
+        let e = loc
+            .locate(&Frame::from_rgba(&img), None)
+            .expect_err("tires hidden");
+        match (hidden, &e) {
+            (4, Error::NoContrast { .. }) => {}
+            (_, Error::TooFewTires { found }) => assert_eq!(*found, 4 - hidden),
+            _ => panic!("{hidden} hidden: {e}"),
+        }
+    }
+}
