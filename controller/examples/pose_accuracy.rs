@@ -68,7 +68,51 @@ fn sweep(cam: &Camera, gear: &GearGeometry, cfg: &PoseConfig, axis: usize) -> se
     while vlo - step >= -90.0 && at(vlo - step).1 {
         vlo -= step;
     }
-    json!({ "right_deg": [round1(lo), round1(hi)], "tires_in_image_deg": [round1(vlo), round1(vhi)] })
+    // With 0.5 px keypoint noise: the 95th percentiles of the position error (largest axis)
+    // and the angle error (largest angle) of 400 noisy solves, every 5° of the sweep. The
+    // noise-free sweep passes straight through attitudes where the camera lies in the
+    // gear's plane (P3P degenerates there); this curve shows them.
+    let mut curve = Vec::new();
+    let mut deg = -85.0;
+    while deg <= 85.0 + 1e-9 {
+        let mut p = GearPose {
+            position_mm: REST,
+            ..GearPose::default()
+        };
+        match axis {
+            0 => p.roll_deg = deg,
+            1 => p.pitch_deg = deg,
+            _ => p.yaw_deg = deg,
+        }
+        if let Ok(kp) = refine::projected_keypoints(cam, gear, &p) {
+            let mut rng = ChaCha8Rng::seed_from_u64(1000 + axis as u64);
+            let noise = Normal::new(0.0, 0.5).expect("sigma");
+            let (mut ep, mut ea) = (Vec::new(), Vec::new());
+            for _ in 0..400 {
+                let noisy =
+                    kp.map(|q| q + DVec2::new(noise.sample(&mut rng), noise.sample(&mut rng)));
+                let (dp, da) = solve_pose(cam, gear, cfg, &noisy, None)
+                    .map_or((f64::INFINITY, f64::INFINITY), |s| s.pose.error_to(&p));
+                ep.push(dp);
+                ea.push(da);
+            }
+            let (qp, qa) = (quantile(&mut ep, 0.95), quantile(&mut ea, 0.95));
+            let finite = |v: f64| {
+                if v.is_finite() {
+                    json!((v * 1000.0).round() / 1000.0)
+                } else {
+                    json!(null)
+                }
+            };
+            curve.push(json!([deg, finite(qp), finite(qa)]));
+        }
+        deg += 5.0;
+    }
+    json!({
+        "right_deg": [round1(lo), round1(hi)],
+        "tires_in_image_deg": [round1(vlo), round1(vhi)],
+        "noisy_0p5px_p95_by_angle": { "columns": ["angle_deg", "p95_position_mm", "p95_angle_deg"], "rows": curve },
+    })
 }
 
 fn round1(v: f64) -> f64 {

@@ -101,6 +101,66 @@ fn main() {
         );
         eprintln!("{name}: {ends:?} ({why:?})");
     }
+    // The paper's Fig. 12: roll error against yaw, with the raw blob centroids (the paper's
+    // midpoints: refinement off) and with the model-based refinement; the paper's linear
+    // correction fitted to the raw errors, and what it leaves.
+    let mut raw_loc = Locator::new(
+        cam,
+        gear,
+        VisionConfig::default(),
+        PoseConfig {
+            refine_iterations: 0,
+            ..PoseConfig::default()
+        },
+    )
+    .expect("valid");
+    let mut ref_loc =
+        Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
+    let mut rows = Vec::new();
+    let (mut sx, mut sy, mut sxx, mut sxy, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut yaw = -40.0;
+    while yaw <= 40.0 + 1e-9 {
+        let truth = GearPose {
+            position_mm: rest,
+            yaw_deg: yaw,
+            ..GearPose::default()
+        };
+        let img = draw.draw(&cam, &gear, &truth).expect("draws");
+        let frame = Frame::from_rgba(&img);
+        let raw = raw_loc
+            .locate(&frame, None)
+            .ok()
+            .map(|l| l.pose().roll_deg - truth.roll_deg);
+        let refined = ref_loc
+            .locate(&frame, None)
+            .ok()
+            .map(|l| l.pose().roll_deg - truth.roll_deg);
+        if let Some(e) = raw {
+            (sx, sy, sxx, sxy, n) = (sx + yaw, sy + e, sxx + yaw * yaw, sxy + yaw * e, n + 1.0);
+        }
+        rows.push((yaw, raw, refined));
+        yaw += 2.0;
+    }
+    let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    let offset = (sy - slope * sx) / n;
+    let max_abs = |f: &dyn Fn(&(f64, Option<f64>, Option<f64>)) -> Option<f64>| {
+        rows.iter()
+            .filter_map(f)
+            .fold(0.0f64, |m, e| m.max(e.abs()))
+    };
+    let raw_max = max_abs(&|r| r.1);
+    let corrected_max = max_abs(&|r| r.1.map(|e| e - (slope * r.0 + offset)));
+    let refined_max = max_abs(&|r| r.2);
+    eprintln!(
+        "roll vs yaw: raw max {raw_max:.3} deg, paper's linear fix (slope {slope:.5}, offset {offset:.4}) leaves {corrected_max:.3}, refined {refined_max:.4}"
+    );
+    let roll_vs_yaw = json!({
+        "yaw_deg": rows.iter().map(|r| r.0).collect::<Vec<_>>(),
+        "roll_error_raw_deg": rows.iter().map(|r| r.1).collect::<Vec<_>>(),
+        "roll_error_refined_deg": rows.iter().map(|r| r.2).collect::<Vec<_>>(),
+        "paper_linear_fit": { "slope_deg_per_deg": slope, "offset_deg": offset },
+        "max_abs_error_deg": { "raw": raw_max, "raw_with_linear_fix": corrected_max, "refined": refined_max },
+    });
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut good = 0;
     let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
@@ -132,6 +192,7 @@ fn main() {
         "camera_elevation_deg": elevation,
         "criterion_right": "locate succeeds and the pose is within 1.5 mm per axis and 0.5 deg (paper Fig. 15)",
         "single_axis_sweeps": sweeps,
+        "roll_error_vs_yaw_fig12": roll_vs_yaw,
         "random_motion_range": {
             "poses": random_n,
             "range": "rest +/- 30 mm in X and Y, +/- 19 mm in Z, roll/pitch/yaw uniform in +/- 10 deg",

@@ -3,5 +3,6 @@
 //! it depends on `controller`, never the reverse.
 
 pub mod scene;
+pub mod world;
 
 pub use scene::{Scene, SceneError};

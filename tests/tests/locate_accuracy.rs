@@ -194,3 +194,36 @@ fn missing_tires_are_no_target() {
         }
     }
 }
+
+#[test]
+fn distorted_lens_is_undone() {
+    // The ray caster draws through the lens model; the locator undistorts the keypoints.
+    let camera = Camera {
+        distortion: controller::camera::Distortion {
+            k1: -0.12,
+            k2: 0.03,
+            p1: 0.0006,
+            p2: -0.0004,
+            k3: 0.0,
+        },
+        ..Camera::default()
+    };
+    let mut loc = Locator::new(
+        camera,
+        GearGeometry::default(),
+        VisionConfig::default(),
+        PoseConfig::default(),
+    )
+    .expect("valid");
+    let truth = GearPose {
+        position_mm: DVec3::new(410.0, 8.0, -104.0),
+        roll_deg: 3.0,
+        pitch_deg: -4.0,
+        yaw_deg: 6.0,
+    };
+    let (kp, dp, da) = check(&mut loc, &truth);
+    assert!(
+        kp < 0.5 && dp < 0.5 && da < 0.2,
+        "{kp:.3} px, {dp:.3} mm, {da:.3} deg"
+    );
+}

@@ -1,5 +1,5 @@
 //! Perspective-three-point (P3P): the camera-frame positions of the gear keypoints A, B, C
-//! from their bearings and the calibrated triangle (paper section III-A1, eq. 1-2, after [18]).
+//! from their bearings and the calibrated triangle (paper section III-A1, eq. 1-2, after its ref. \[18\]).
 //!
 //! Two solvers return the same thing, every real candidate with positive depths:
 //!
@@ -42,7 +42,7 @@ pub enum P3pMethod {
 }
 
 /// One candidate solution. `points` are A, B, C in the camera frame (mm), `depths` their distances
-/// along the unit bearings (points[i] = depths[i] * bearings[i]); `rotation`/`translation` map model
+/// along the unit bearings (`points[i] = depths[i] * bearings[i]`); `rotation`/`translation` map model
 /// (gear-frame) points into the camera frame: p_cam = rotation * p_model + translation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct P3pSolution {
@@ -168,10 +168,15 @@ fn unit(v: DVec3) -> Result<DVec3, P3pError> {
     Ok(w / w.length())
 }
 
-/// Squared side lengths |AB|², |AC|², |BC|² (mm²) and the largest of them, or the
-/// degenerate-model error.
+/// A checked model triangle: squared side lengths |AB|², |AC|², |BC|² (mm²) and the largest.
+struct Sides {
+    a: [f64; 3],
+    s: f64,
+}
+
+/// The model's sides, or the degenerate-model error.
 #[inline]
-fn model_sides(model: &[DVec3; 3]) -> Result<([f64; 3], f64), P3pError> {
+fn model_sides(model: &[DVec3; 3]) -> Result<Sides, P3pError> {
     let d12 = model[0] - model[1];
     let d13 = model[0] - model[2];
     let d23 = model[1] - model[2];
@@ -180,14 +185,15 @@ fn model_sides(model: &[DVec3; 3]) -> Result<([f64; 3], f64), P3pError> {
         d13.length_squared(),
         d23.length_squared(),
     ];
-    let n2 = d12.cross(d13).length_squared();
+    let n = d12.cross(d13);
+    let n2 = n.length_squared();
     let s = a[0].max(a[1]).max(a[2]);
     // area = |n| / 2 > AREA_REL_MIN * s  <=>  n² / s > 4 AREA_REL_MIN² s (no overflow of s²).
     let ok = (a[0] + a[1] + a[2]).is_finite()
         && s > 0.0
         && n2 / s > 4.0 * AREA_REL_MIN * AREA_REL_MIN * s;
     if ok {
-        Ok((a, s))
+        Ok(Sides { a, s })
     } else {
         Err(P3pError::DegenerateModel {
             area_mm2: 0.5 * n2.sqrt(),
@@ -300,8 +306,9 @@ fn same_depths(a: &[f64; 3], b: &[f64; 3], tol: f64) -> bool {
 ///    (c3 γ³ + c2 γ² + c1 γ + c0, the paper's eq. 10, here with 2 (b12 b13 b23 − 1) taken from
 ///    the Gram determinant). Any real root gives a real line pair whenever a real solution
 ///    exists; we take the simple root with the largest |h'(γ)| (the best-separated one) by
-///    Cardano's closed form (its trigonometric form for three real roots), then polish it with
-///    one Newton step. When |c3| < |c0| the reversed cubic in 1/γ is solved instead.
+///    Cardano's closed form (its trigonometric form for three real roots, no division by the
+///    leading coefficient), then polish it with one Newton step. When |c3| < |c0| the reversed
+///    cubic in 1/γ is solved instead.
 /// 2. D0 = σ1 ê1 ê1ᵀ + σ2 ê2 ê2ᵀ (σ1 σ2 < 0, D0 e3 = 0) is eigen-decomposed with its known
 ///    zero eigenvalue (the paper's Algorithm 2): e3 and e1 from the best-conditioned adjugate
 ///    columns of D0 and D0 − σ1 I, e2 = e3 × e1. Its two lines are the planes through e3 and
@@ -313,7 +320,7 @@ fn same_depths(a: &[f64; 3], b: &[f64; 3], tol: f64) -> bool {
 /// 4. Each depth triplet is refined by Newton (Gauss-Newton) steps on the three depth
 ///    equations while its residual is above rounding level (at most five), and
 ///    R = Y X⁻¹ with X = [x1 − x2, x1 − x3, (x1 − x2) × (x1 − x3)] and Y the same for the
-///    camera-frame points, t = ȳ − R x̄ (centroids).
+///    camera-frame points, t = y_A − R x_A.
 ///
 /// No allocation; candidates whose refined residual stays above 1e-10 (normalized) are dropped.
 /// The four candidates are processed as structure of arrays (two SIMD lanes at a time).
@@ -335,7 +342,7 @@ fn lambda_twist_into(
     model: &[DVec3; 3],
     out: &mut P3pSolutions,
 ) -> Result<(), P3pError> {
-    let (a_mm2, s) = model_sides(model)?;
+    let Sides { a: a_mm2, s } = model_sides(model)?;
     let rays = Rays::new(bearings)?;
 
     let inv_s = 1.0 / s;
@@ -363,8 +370,7 @@ fn lambda_twist_into(
     let g = if lead == 0.0 {
         0.0
     } else {
-        let r = 1.0 / lead;
-        cubic_root(x2 * r, x1 * r, x0 * r)
+        cubic_root(lead, x2, x1, x0)
     };
     let (wa, wb) = if reversed { (g, 1.0) } else { (1.0, g) };
 
@@ -401,7 +407,8 @@ fn lambda_twist_into(
     // e2 = e3 × e1 has length |e3| |e1|, so v± ∝ e1 ± w e2 with w = √(|σ1| / |σ2|) / |e3|
     // = |σ1| / √(|σ1σ2| |e3|²) (one square root; e1 and e3 need no normalization).
     let e2 = e3.cross(e1);
-    let w = sig1.abs() / (sig12.abs() * e3.length_squared()).sqrt();
+    // (The reciprocal does not wait for σ1.)
+    let w = sig1.abs() * (sig12.abs() * e3.length_squared()).sqrt().recip();
     if !(w.is_finite() && w > 0.0) {
         return Ok(());
     }
@@ -505,20 +512,24 @@ fn sym_mul(m: &[f64; 6], v: DVec3) -> DVec3 {
     )
 }
 
-/// A real root of x³ + b x² + c x + d: the only one, or of three the one with the largest
-/// |h'(x)| (the largest in magnitude after removing the x² term). Closed form (Cardano, or its
-/// trigonometric form), then one Newton step on the original cubic.
+/// A real root of a x³ + b x² + c x + d (a ≠ 0): the only one, or of three the one with the
+/// largest |h'(x)| (the largest in magnitude after removing the x² term). Closed form (Cardano,
+/// or its trigonometric form) on the cubic scaled by powers of a instead of divided by it, then
+/// one Newton step on the original cubic; the division by a and the Newton division are merged
+/// into one.
 #[inline(always)]
-fn cubic_root(b: f64, c: f64, d: f64) -> f64 {
+fn cubic_root(a: f64, b: f64, c: f64, d: f64) -> f64 {
+    // With x = (n − b/3) / a: n³ + p n + q = 0, p = a c − b²/3, q = 2b³/27 − a b c/3 + a² d
+    // (the depressed monic cubic scaled: p = a² p₁, q = a³ q₁, n = a z).
     let b3 = b * (1.0 / 3.0);
-    // Depressed cubic z³ + p z + q, x = z − b/3.
-    let p = c - b * b3;
-    let q = d + b3 * (2.0 * b3 * b3 - c);
+    let ac = a * c;
+    let p = ac - b * b3;
+    let q = b3 * (2.0 * b3 * b3 - ac) + a * a * d;
     let hq = 0.5 * q;
     let tp = p * (1.0 / 3.0);
     let disc = hq * hq + tp * tp * tp;
-    let z = if disc > 0.0 {
-        // z = u + v, u³ = A, v = −p / (3u) = −(p/3) u² / A (1/A computed alongside the root).
+    let n = if disc > 0.0 {
+        // n = u + v, u³ = A, v = −p / (3u) = −(p/3) u² / A (1/A computed alongside the root).
         let big_a = -(hq + disc.sqrt().copysign(hq));
         let inv_a = 1.0 / big_a;
         let u = cbrt(big_a);
@@ -532,13 +543,14 @@ fn cubic_root(b: f64, c: f64, d: f64) -> f64 {
             -(2.0 * m * (cos3.acos() * (1.0 / 3.0)).cos()).copysign(q)
         }
     };
-    // One Newton step on the original cubic (the depressed form loses digits of x when
-    // |b/3| >> |z|).
-    let x = z - b3;
-    let h = ((x + b) * x + c) * x + d;
-    let dh = (3.0 * x + 2.0 * b) * x + c;
-    let xn = x - h / dh;
-    if xn.is_finite() { xn } else { x }
+    // x₀ = k / a with k = n − b/3; one Newton step on h(x) = a x³ + b x² + c x + d gives
+    // x₁ = (2k³ + b k² − d a²) / (a (3k² + 2b k + a c)) (the depressed form loses digits of x
+    // when |b/3| >> |n|).
+    let k = n - b3;
+    let num = k * k * (2.0 * k + b) - d * a * a;
+    let den = a * (k * (3.0 * k + 2.0 * b) + ac);
+    let x1 = num / den;
+    if x1.is_finite() { x1 } else { k / a }
 }
 
 /// Cube root to a few ulps (tested below 1e-14 relative): a bit-level first guess (exponent / 3,
@@ -562,8 +574,8 @@ fn cbrt(x: f64) -> f64 {
 struct ModelFrame {
     /// X⁻¹ for X = [x1 − x2, x1 − x3, (x1 − x2) × (x1 − x3)].
     x_inv: DMat3,
-    /// Centroid of the model triangle (mm).
-    centroid: DVec3,
+    /// Model point A (mm).
+    origin: DVec3,
 }
 
 impl ModelFrame {
@@ -577,7 +589,7 @@ impl ModelFrame {
         let x_inv = DMat3::from_cols(d13.cross(n) * inv, n.cross(d12) * inv, n * inv).transpose();
         Self {
             x_inv,
-            centroid: (model[0] + model[1] + model[2]) * (1.0 / 3.0),
+            origin: model[0],
         }
     }
 
@@ -588,12 +600,11 @@ impl ModelFrame {
         let e1 = points[0] - points[1];
         let e2 = points[0] - points[2];
         let rotation = DMat3::from_cols(e1, e2, e1.cross(e2)) * self.x_inv;
-        let translation =
-            (points[0] + points[1] + points[2]) * (1.0 / 3.0) - rotation * self.centroid;
+        let translation = points[0] - rotation * self.origin;
         // All twelve entries are finite iff their sum is (an infinity or NaN propagates).
         let sum = rotation.x_axis + rotation.y_axis + rotation.z_axis + translation;
-        if (sum.x + sum.y + sum.z).is_finite() && !out.is_full() {
-            out.push(P3pSolution {
+        if (sum.x + sum.y + sum.z).is_finite() {
+            let _ = out.try_push(P3pSolution {
                 points,
                 depths,
                 rotation,
@@ -879,7 +890,7 @@ fn hermite_min(g0: f64, g1: f64, d0: f64, d1: f64) -> f64 {
     best
 }
 
-/// The paper's P3P (section III-A1, eq. 1-2; Grunert's distance solution as in its ref. [18]).
+/// The paper's P3P (section III-A1, eq. 1-2; Grunert's distance solution as in its ref. \[18\]).
 ///
 /// With unit bearings a, b, c, eq. 1 gives cos α = a·b, cos β = a·c, cos γ = b·c, and with the
 /// model sides L_A = |BC|, L_B = |AC|, L_C = |AB|, eq. 2 reads
@@ -904,9 +915,9 @@ fn hermite_min(g0: f64, g1: f64, d0: f64, d1: f64) -> f64 {
 ///   pairs and triples hiding between samples. A remaining extremum of f toward zero is located
 ///   (Illinois steps on f'): below zero it brackets two roots, within 1e-12 (relative) of zero it
 ///   is a tangent (double) root.
-/// - Each root's depths (l_OA, l_OB, l_OC) get up to five Newton steps on the three depth
-///   equations, duplicates (within 1e-9 of the longest side) are merged, and the pose comes from
-///   [`align_triangle`].
+/// - Each root's depths (l_OA, l_OB, l_OC) are refined by Newton steps on the three depth
+///   equations while their residual is above rounding level (at most five), duplicates (within
+///   1e-9 of the longest side) are merged, and the pose comes from [`align_triangle`].
 #[inline]
 pub fn grunert(bearings: &[DVec3; 3], model: &[DVec3; 3]) -> Result<P3pSolutions, P3pError> {
     let mut result = Ok(P3pSolutions::new());
@@ -924,7 +935,7 @@ fn grunert_into(
     model: &[DVec3; 3],
     out: &mut P3pSolutions,
 ) -> Result<(), P3pError> {
-    let (a_mm2, s) = model_sides(model)?;
+    let Sides { a: a_mm2, s } = model_sides(model)?;
     let rays = Rays::new(bearings)?;
     let inv_s = 1.0 / s;
     let a = [a_mm2[0] * inv_s, a_mm2[1] * inv_s, a_mm2[2] * inv_s];
@@ -1355,13 +1366,15 @@ mod tests {
 
     #[test]
     fn cubic_root_picks_the_best_separated_root() {
-        // (x - 1)(x - 2)(x - 10): largest |h'| at 10.
-        assert!((cubic_root(-13.0, 32.0, -20.0) - 10.0).abs() < 1e-12);
-        // (x + 7)(x - 1)(x - 1.5): at -7.
-        assert!((cubic_root(4.5, -16.0, 10.5) + 7.0).abs() < 1e-12);
-        // One real root: (x - 3)(x² + 1).
-        assert!((cubic_root(-3.0, 1.0, -3.0) - 3.0).abs() < 1e-12);
-        assert_eq!(cubic_root(0.0, 0.0, 0.0), 0.0);
+        for a in [1.0, -2.5, 1e-6, 3e5] {
+            // (x - 1)(x - 2)(x - 10): largest |h'| at 10.
+            assert!((cubic_root(a, -13.0 * a, 32.0 * a, -20.0 * a) - 10.0).abs() < 1e-12);
+            // (x + 7)(x - 1)(x - 1.5): at -7.
+            assert!((cubic_root(a, 4.5 * a, -16.0 * a, 10.5 * a) + 7.0).abs() < 1e-12);
+            // One real root: (x - 3)(x² + 1).
+            assert!((cubic_root(a, -3.0 * a, a, -3.0 * a) - 3.0).abs() < 1e-12);
+            assert_eq!(cubic_root(a, 0.0, 0.0, 0.0), 0.0);
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for _ in 0..100_000 {
             let x = rng.random_range(-1.0..1.0) * 10f64.powf(rng.random_range(-300.0..300.0));

@@ -1,0 +1,59 @@
+//! Frame to pose at 1280×1024 on one core: vision (grey, closing, binarization, edges,
+//! outlines, sub-pixel centroids, labels), P3P, selection and model-based refinement.
+//! The frames are drawn once by the CPU ray caster (`controller::synthetic`).
+//!
+//! `cargo bench -p controller --bench frame_to_pose`
+
+use controller::Locator;
+use controller::camera::Camera;
+use controller::gear::{GearGeometry, GearPose};
+use controller::pose::PoseConfig;
+use controller::synthetic::SyntheticFrame;
+use controller::vision::{Frame, TireDetector, VisionConfig};
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec3;
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let (cam, gear) = (Camera::default(), GearGeometry::default());
+    let poses = [
+        (
+            "rest",
+            GearPose {
+                position_mm: DVec3::new(400.0, 0.0, -111.2),
+                ..GearPose::default()
+            },
+        ),
+        (
+            "compound",
+            GearPose {
+                position_mm: DVec3::new(415.0, -12.0, -98.0),
+                roll_deg: 4.0,
+                pitch_deg: -6.0,
+                yaw_deg: 8.0,
+            },
+        ),
+    ];
+    let mut group = c.benchmark_group("frame_to_pose_1280x1024");
+    for (name, pose) in poses {
+        let img = SyntheticFrame::default()
+            .draw(&cam, &gear, &pose)
+            .expect("draws");
+        let frame = Frame::from_rgba(&img);
+        let mut loc =
+            Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
+        loc.locate(&frame, None)
+            .expect("the bench frame holds the gear");
+        group.bench_function(format!("locate/{name}"), |b| {
+            b.iter(|| black_box(loc.locate(black_box(&frame), None)).is_ok())
+        });
+        let mut det = TireDetector::new(VisionConfig::default(), cam, gear).expect("valid");
+        group.bench_function(format!("vision_only/{name}"), |b| {
+            b.iter(|| black_box(det.detect(black_box(&frame))).is_ok())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
