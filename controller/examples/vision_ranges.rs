@@ -18,6 +18,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
+/// (yaw, raw roll error, refined roll error), degrees.
+type Row = (f64, Option<f64>, Option<f64>);
+
 fn arg(args: &[String], name: &str) -> Option<String> {
     args.iter()
         .position(|a| a == name)
@@ -143,7 +146,7 @@ fn main() {
     }
     let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
     let offset = (sy - slope * sx) / n;
-    let max_abs = |f: &dyn Fn(&(f64, Option<f64>, Option<f64>)) -> Option<f64>| {
+    let max_abs = |f: &dyn Fn(&Row) -> Option<f64>| {
         rows.iter()
             .filter_map(f)
             .fold(0.0f64, |m, e| m.max(e.abs()))

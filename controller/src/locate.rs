@@ -90,7 +90,18 @@ impl Locator {
     /// The blobs' areas must match what the solved pose predicts (within
     /// [`AREA_TOLERANCE`]): a wrong labelling or a wrong P3P candidate puts tires at depths
     /// whose silhouettes are far larger or smaller than what was seen.
+    ///
+    /// Also refuses a roll beyond ±90°: the vision labels B and C as the gear looks from
+    /// below its plane, so a camera above the plane (the gear pitched or rolled past the
+    /// line of sight) reads the gear mirrored, and the pose comes out upside down.
     fn check_areas(&self, detection: &Detection, pose: &GearPose) -> Result<()> {
+        if pose.roll_deg.abs() > 90.0 {
+            return Err(Error::Inconsistent(format!(
+                "roll {:.1}°: the camera sees the gear from above its plane, where B and C \
+                 cannot be told apart",
+                pose.roll_deg
+            )));
+        }
         let predicted =
             pose::refine::predict(&self.camera, &self.gear, pose, detection.front_merged)?;
         for (k, (t, want)) in detection.tires.iter().zip(predicted.areas_px).enumerate() {
