@@ -2,6 +2,8 @@
 //! scene files (and, as they land, the Rapier world, the wgpu renderer and the episodes);
 //! it depends on `controller`, never the reverse.
 
+pub mod check;
+pub mod motion;
 pub mod scene;
 pub mod world;
 

@@ -35,6 +35,16 @@ enum Command {
         #[arg(long)]
         pretty: bool,
     },
+    /// Parse and validate a scene, and prove its geometry: the target follows its whole
+    /// motion, the chaser reaches its start and every docking pose, the camera sees all
+    /// four tires at the start.
+    Check {
+        /// The scene file.
+        scene: PathBuf,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -55,7 +65,40 @@ fn run(cli: Cli) -> Result<()> {
             scene,
             pretty,
         } => locate(&image, &scene, pretty),
+        Command::Check { scene, json } => check(&scene, json),
     }
+}
+
+fn check(scene_path: &Path, json: bool) -> Result<()> {
+    let scene = Scene::load(scene_path)?;
+    let s = sim::check::check(&scene)
+        .with_context(|| format!("{}: check failed", scene_path.display()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(());
+    }
+    println!("{}: ok ({})", scene_path.display(), s.name);
+    println!(
+        "  gear: circumradius {:.1} mm, R_T1 {:.1} mm",
+        s.gear_circumradius_mm, s.gear_rear_offset_mm
+    );
+    println!(
+        "  target legs {:.1}-{:.1} mm, fastest {:.1} mm/s over {} samples of the motion",
+        s.target_leg_range_mm[0],
+        s.target_leg_range_mm[1],
+        s.target_max_leg_speed_mm_s,
+        s.profile_samples
+    );
+    println!(
+        "  chaser legs {:.1}-{:.1} mm over the start and every docking pose; start gap h_CT {:.1} mm",
+        s.chaser_leg_range_mm[0], s.chaser_leg_range_mm[1], s.start_gap_mm
+    );
+    let t = s.tires_px;
+    println!(
+        "  tires at the start (px): FR ({:.0}, {:.0}), FL ({:.0}, {:.0}), B ({:.0}, {:.0}), C ({:.0}, {:.0})",
+        t[0][0], t[0][1], t[1][0], t[1][1], t[2][0], t[2][1], t[3][0], t[3][1]
+    );
+    Ok(())
 }
 
 fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {

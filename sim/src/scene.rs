@@ -1,15 +1,22 @@
-//! The scene file: JSON under `scenes/`, units in the key names, a format version, unknown
-//! fields rejected. This first version holds what `locate` needs (camera, gear, vision,
-//! pose); the testbed's platforms, motion and controller settings join it later with the
-//! same conventions.
+//! The scene file: JSON under `scenes/`, units in the key names (`_mm`, `_deg`, `_s`,
+//! `_hz`, `_mm_s`), a format version, unknown fields rejected, and every error naming the
+//! file, the field's path and the reason.
+//!
+//! `camera` and `gear` are all that `docksim locate` needs; the testbed's sections
+//! (`target`, `chaser`, `controller`, `physics`, `episode`, `noise`) are optional in the
+//! file and required by the commands that simulate (`docksim check` says which is missing).
 
 use std::path::{Path, PathBuf};
 
 use controller::camera::Camera;
-use controller::gear::GearGeometry;
+use controller::gear::{GearGeometry, GearPose};
 use controller::pose::PoseConfig;
 use controller::vision::VisionConfig;
+use glam::DVec3;
 use serde::{Deserialize, Serialize};
+
+use crate::motion::TargetMotion;
+use crate::world::stewart::StewartGeometry;
 
 /// The format version this build reads.
 pub const FORMAT_VERSION: u32 = 1;
@@ -36,6 +43,245 @@ pub struct Scene {
     /// Pose settings.
     #[serde(default)]
     pub pose: PoseConfig,
+    /// The target platform, its rest pose and motion.
+    #[serde(default)]
+    pub target: Option<TargetConfig>,
+    /// The chaser platform, its gripper and mechanism.
+    #[serde(default)]
+    pub chaser: Option<ChaserConfig>,
+    /// The chaser's guidance settings.
+    #[serde(default)]
+    pub controller: Option<ControllerConfig>,
+    /// The physics step.
+    #[serde(default)]
+    pub physics: Option<PhysicsConfig>,
+    /// Episode length and seed.
+    #[serde(default)]
+    pub episode: Option<EpisodeConfig>,
+    /// Sensor noise (all off by default).
+    #[serde(default)]
+    pub noise: NoiseConfig,
+}
+
+/// The target: an upside-down Stewart platform carrying the landing gear (paper II-A).
+/// The platform's base hangs above the gear; its own z axis points down (+Z1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetConfig {
+    /// The gear frame O2 in O1 at rest (the motion's zero), mm.
+    pub rest_position_mm: [f64; 3],
+    /// Roll, pitch, yaw of O2 at rest, degrees.
+    #[serde(default)]
+    pub rest_attitude_deg: [f64; 3],
+    /// From the top plate's joint plane down to O2 (the gear's struts), mm.
+    pub gear_drop_mm: f64,
+    /// The platform.
+    pub platform: StewartGeometry,
+    /// The motion around the rest pose.
+    #[serde(default)]
+    pub motion: TargetMotion,
+}
+
+impl TargetConfig {
+    /// The gear's rest pose.
+    pub fn rest_pose(&self) -> GearPose {
+        let [x, y, z] = self.rest_position_mm;
+        let [roll_deg, pitch_deg, yaw_deg] = self.rest_attitude_deg;
+        GearPose {
+            position_mm: DVec3::new(x, y, z),
+            roll_deg,
+            pitch_deg,
+            yaw_deg,
+        }
+    }
+}
+
+/// The gripper on the chaser's top plate: three cradles under the three gear points.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// From the chaser's top joint plane up to the cradles' plane (O3), mm.
+    pub height_mm: f64,
+    /// Half-width of each cradle's capture zone: a tire within it can be locked, mm
+    /// (paper V-A: the mechanism's 4 mm redundancy).
+    pub capture_tolerance_mm: f64,
+}
+
+/// The chaser's docking-mechanism dimensions of paper III-A2, eq. 4 (Fig. 8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MechanismConfig {
+    /// L_C0: X1 distance from the mechanism's foremost point to O1, mm.
+    pub l_c0_mm: f64,
+    /// H_C: height of the docking mechanism, mm.
+    pub h_c_mm: f64,
+    /// a_c: distance from the foremost point to O3, mm.
+    pub a_c_mm: f64,
+    /// β0: angle between a_c and the mechanism's bottom plane, degrees.
+    pub beta0_deg: f64,
+    /// H_T: Z1 distance from O2 to O3 at phase 4 (docked), mm.
+    pub h_t_mm: f64,
+    /// h_CT: Z1 distance from O2 to O3 at phase 1 (start), mm.
+    pub h_ct_mm: f64,
+}
+
+/// The chaser: a Stewart platform on the floor carrying the gripper; the camera is fixed
+/// on its base (O1). The platform's own z axis points up (−Z1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChaserConfig {
+    /// Centre of the base joint circle in O1, mm.
+    pub base_position_mm: [f64; 3],
+    /// The platform.
+    pub platform: StewartGeometry,
+    /// The gripper.
+    pub gripper: GripperConfig,
+    /// Eq. 4's dimensions.
+    pub mechanism: MechanismConfig,
+}
+
+/// How the target's Z is predicted (paper IV-A).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Predictor {
+    /// None: chase the last measurement (the paper's track 1).
+    Off,
+    /// The paper's linear extrapolation, eq. 5-8 (track 2).
+    #[default]
+    Linear,
+    /// A constant-acceleration Kalman filter.
+    Kalman,
+}
+
+/// The chaser's guidance (paper III-A2, IV).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// T_s: a frame is taken every this, s (0.26 experiment, 0.5 simulation study).
+    pub pose_period_s: f64,
+    /// The pose of a frame is available this long after it, s.
+    pub solve_latency_s: f64,
+    /// Commands go to the chaser every this, s (paper II-B: 0.04).
+    pub command_period_s: f64,
+    /// Arrival speed along Z at phase 3, mm/s (paper IV-B: 20).
+    pub phase3_speed_mm_s: f64,
+    /// The Z predictor.
+    pub predictor: Predictor,
+    /// No pose for longer than this ends the episode as `lost_target`, s.
+    pub lost_target_timeout_s: f64,
+}
+
+/// The physics step (see the sim-world docs for the choice).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Time step, s.
+    pub dt_s: f64,
+    /// Solver substeps per step.
+    pub substeps: u32,
+}
+
+/// One docking attempt.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Longest episode before `timeout`, s.
+    pub duration_s: f64,
+    /// Master seed of every random stream (perturbation, noise).
+    pub seed: u64,
+}
+
+/// Sensor noise; everything defaults to off.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Gaussian pixel noise, grey levels (σ).
+    pub pixel_sigma: f64,
+}
+
+/// One invalid value: its field's path and why (the scene-level validation error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid `{field}`: {reason}")]
+pub struct SceneIssue {
+    /// The field's path, e.g. `target.motion.z[0].frequency_hz`.
+    pub field: String,
+    /// Why.
+    pub reason: String,
+}
+
+impl SceneIssue {
+    /// An issue with `field`.
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+impl From<controller::Error> for SceneIssue {
+    fn from(e: controller::Error) -> Self {
+        match e {
+            controller::Error::InvalidConfig { field, reason } => Self { field, reason },
+            other => Self {
+                field: ".".into(),
+                reason: other.to_string(),
+            },
+        }
+    }
+}
+
+impl From<crate::world::stewart::StewartError> for SceneIssue {
+    fn from(e: crate::world::stewart::StewartError) -> Self {
+        match e {
+            crate::world::stewart::StewartError::InvalidGeometry { field, reason } => {
+                Self { field, reason }
+            }
+            other => Self {
+                field: ".".into(),
+                reason: other.to_string(),
+            },
+        }
+    }
+}
+
+/// `Ok` when finite.
+pub(crate) fn check_finite(field: &str, v: f64) -> Result<(), SceneIssue> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(SceneIssue::new(field, "must be a finite number"))
+    }
+}
+
+/// `Ok` when finite and positive.
+pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SceneIssue> {
+    check_finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(SceneIssue::new(field, format!("must be positive, got {v}")))
+    }
+}
+
+/// `Ok` when finite and not negative.
+pub(crate) fn check_non_negative(field: &str, v: f64) -> Result<(), SceneIssue> {
+    check_finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(SceneIssue::new(
+            field,
+            format!("must not be negative, got {v}"),
+        ))
+    }
+}
+
+fn check_vec(field: &str, v: &[f64; 3]) -> Result<(), SceneIssue> {
+    for (i, x) in v.iter().enumerate() {
+        check_finite(&format!("{field}[{i}]"), *x)?;
+    }
+    Ok(())
 }
 
 /// A scene that could not be read; the message names the file, the field and the reason.
@@ -64,8 +310,8 @@ pub enum SceneError {
     Invalid {
         /// The file.
         path: PathBuf,
-        /// The controller's validation error, naming the field.
-        source: controller::Error,
+        /// The field and why.
+        source: SceneIssue,
     },
 }
 
@@ -97,10 +343,10 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Checks every section.
-    pub fn validate(&self) -> Result<(), controller::Error> {
+    /// Checks every section (values and ranges; `docksim check` adds the geometry).
+    pub fn validate(&self) -> Result<(), SceneIssue> {
         if self.format_version != FORMAT_VERSION {
-            return Err(controller::Error::invalid(
+            return Err(SceneIssue::new(
                 "format_version",
                 format!(
                     "this build reads version {FORMAT_VERSION}, the file has {}",
@@ -112,6 +358,85 @@ impl Scene {
         self.gear.validate("gear")?;
         self.vision.validate("vision")?;
         self.pose.validate("pose")?;
+        if let Some(t) = &self.target {
+            check_vec("target.rest_position_mm", &t.rest_position_mm)?;
+            check_vec("target.rest_attitude_deg", &t.rest_attitude_deg)?;
+            for (i, a) in t.rest_attitude_deg.iter().enumerate() {
+                if a.abs() > 45.0 {
+                    return Err(SceneIssue::new(
+                        format!("target.rest_attitude_deg[{i}]"),
+                        "beyond ±45°: not a docking attitude",
+                    ));
+                }
+            }
+            check_positive("target.gear_drop_mm", t.gear_drop_mm)?;
+            t.platform.validate("target.platform")?;
+            t.motion.validate("target.motion")?;
+        }
+        if let Some(c) = &self.chaser {
+            check_vec("chaser.base_position_mm", &c.base_position_mm)?;
+            c.platform.validate("chaser.platform")?;
+            check_positive("chaser.gripper.height_mm", c.gripper.height_mm)?;
+            check_positive(
+                "chaser.gripper.capture_tolerance_mm",
+                c.gripper.capture_tolerance_mm,
+            )?;
+            let m = &c.mechanism;
+            for (name, v) in [
+                ("l_c0_mm", m.l_c0_mm),
+                ("h_c_mm", m.h_c_mm),
+                ("a_c_mm", m.a_c_mm),
+                ("h_t_mm", m.h_t_mm),
+                ("h_ct_mm", m.h_ct_mm),
+            ] {
+                check_positive(&format!("chaser.mechanism.{name}"), v)?;
+            }
+            check_finite("chaser.mechanism.beta0_deg", m.beta0_deg)?;
+            if !(0.0..90.0).contains(&m.beta0_deg) {
+                return Err(SceneIssue::new(
+                    "chaser.mechanism.beta0_deg",
+                    "must be within [0°, 90°)",
+                ));
+            }
+            if m.h_ct_mm <= m.h_t_mm {
+                return Err(SceneIssue::new(
+                    "chaser.mechanism.h_ct_mm",
+                    "the start gap h_CT must exceed the docked gap H_T",
+                ));
+            }
+        }
+        if let Some(c) = &self.controller {
+            check_positive("controller.pose_period_s", c.pose_period_s)?;
+            check_non_negative("controller.solve_latency_s", c.solve_latency_s)?;
+            check_positive("controller.command_period_s", c.command_period_s)?;
+            check_positive("controller.phase3_speed_mm_s", c.phase3_speed_mm_s)?;
+            check_positive("controller.lost_target_timeout_s", c.lost_target_timeout_s)?;
+            if c.command_period_s > c.pose_period_s {
+                return Err(SceneIssue::new(
+                    "controller.command_period_s",
+                    "must not exceed the pose period T_s",
+                ));
+            }
+        }
+        if let Some(p) = &self.physics {
+            check_positive("physics.dt_s", p.dt_s)?;
+            if p.dt_s > 0.005 {
+                return Err(SceneIssue::new(
+                    "physics.dt_s",
+                    "above 5 ms the step cannot resolve the platforms' 14 ms settling",
+                ));
+            }
+            if !(1..=64).contains(&p.substeps) {
+                return Err(SceneIssue::new("physics.substeps", "must be within 1..=64"));
+            }
+        }
+        if let Some(e) = &self.episode {
+            check_positive("episode.duration_s", e.duration_s)?;
+            if e.duration_s > 3600.0 {
+                return Err(SceneIssue::new("episode.duration_s", "above an hour"));
+            }
+        }
+        check_non_negative("noise.pixel_sigma", self.noise.pixel_sigma)?;
         Ok(())
     }
 }

@@ -143,3 +143,113 @@ fn bad_scenes_name_the_field() {
         "cannot read the scene",
     );
 }
+
+#[test]
+fn check_passes_the_shipped_scenes() {
+    for scene in [
+        "scenes/z-motion.json",
+        "scenes/compound.json",
+        "scenes/sim-study.json",
+    ] {
+        let out = docksim(&["check", scene, "--json"]);
+        assert!(
+            out.status.success(),
+            "{scene}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let speed = v["target_max_leg_speed_mm_s"].as_f64().expect("speed");
+        assert!(speed > 0.0 && speed < 100.0, "{scene}: {speed}");
+    }
+}
+
+/// Writes the z-motion scene with `edit` applied to its JSON into `dir`.
+fn edited(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+    let text = std::fs::read_to_string(root().join("scenes/z-motion.json")).expect("scene");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    edit(&mut v);
+    let path = dir.join(name);
+    std::fs::write(&path, serde_json::to_string_pretty(&v).expect("JSON")).expect("write");
+    path.display().to_string()
+}
+
+#[test]
+fn check_refuses_bad_scenes_naming_the_field() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let cases: Vec<(String, &str)> = vec![
+        (
+            edited(d, "short.json", |v| {
+                v["target"]["platform"]["max_length_mm"] = 395.0.into()
+            }),
+            "target.motion at t =",
+        ),
+        (
+            edited(d, "fast.json", |v| {
+                v["target"]["motion"]["z"][0]["frequency_hz"] = 4.0.into()
+            }),
+            "max_leg_speed_mm_s",
+        ),
+        (
+            edited(d, "away.json", |v| {
+                v["camera"]["elevation_deg"] = (-60.0).into()
+            }),
+            "camera",
+        ),
+        (
+            edited(d, "neg.json", |v| {
+                v["target"]["platform"]["base_radius_mm"] = (-5.0).into()
+            }),
+            "target.platform.base_radius_mm",
+        ),
+        (
+            edited(d, "stroke.json", |v| {
+                v["chaser"]["platform"]["min_length_mm"] = 600.0.into()
+            }),
+            "chaser.platform",
+        ),
+        (
+            edited(d, "angle.json", |v| {
+                v["target"]["rest_attitude_deg"][1] = 70.0.into()
+            }),
+            "target.rest_attitude_deg[1]",
+        ),
+        (
+            edited(d, "unknown.json", |v| v["physics"]["gravity"] = 9.8.into()),
+            "physics",
+        ),
+        (
+            edited(d, "missing.json", |v| {
+                v["controller"]
+                    .as_object_mut()
+                    .expect("object")
+                    .remove("pose_period_s");
+            }),
+            "pose_period_s",
+        ),
+        (
+            edited(d, "gap.json", |v| {
+                v["chaser"]["mechanism"]["h_ct_mm"] = 150.0.into()
+            }),
+            "chaser.mechanism.h_ct_mm",
+        ),
+        (
+            edited(d, "notarget.json", |v| {
+                v.as_object_mut().expect("object").remove("target");
+            }),
+            "no `target` section",
+        ),
+        (
+            edited(d, "dt.json", |v| v["physics"]["dt_s"] = 0.02.into()),
+            "physics.dt_s",
+        ),
+    ];
+    for (path, needle) in &cases {
+        fails_with(&["check", path], needle);
+    }
+    std::fs::write(d.join("nan.json"), "{\"format_version\": NaN}").expect("write");
+    fails_with(
+        &["check", &d.join("nan.json").display().to_string()],
+        "nan.json",
+    );
+}
