@@ -4,6 +4,7 @@
 
 pub mod check;
 pub mod motion;
+pub mod plot;
 pub mod scene;
 pub mod world;
 
