@@ -75,7 +75,7 @@ pub fn line_plot(
             }
         }
     }
-    if !(x0 < x1) {
+    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
         return Err(err(&"no finite points to plot"));
     }
     let pad = 0.05 * (y1 - y0).max(1e-9);

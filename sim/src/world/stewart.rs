@@ -386,7 +386,7 @@ fn worst(v: &[f64; 6]) -> (usize, f64) {
 
 /// Solves `a·x = b` by Gaussian elimination with partial pivoting. On a singular matrix,
 /// the error carries the column and the largest pivot candidate found there.
-fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Result<[f64; 6], (usize, f64)> {
+pub(crate) fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Result<[f64; 6], (usize, f64)> {
     for col in 0..6 {
         let mut pivot_row = col;
         for row in col + 1..6 {
