@@ -45,6 +45,32 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Step the chaser's top plate (the articulated Rapier platform at the scene's physics
+    /// step and gains) and measure overshoot and settling, against the paper's 9.6 % and
+    /// 0.014 s for a 1 mm move (II-B). Writes a plot.
+    StepResponse {
+        /// The scene file (its `chaser.platform` and `physics` sections).
+        scene: PathBuf,
+        /// The axis of the step, in the platform's base frame (z: toward the top plate).
+        #[arg(long, value_enum, default_value = "z")]
+        axis: AxisArg,
+        /// The step, mm.
+        #[arg(long, default_value_t = 1.0)]
+        step_mm: f64,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Where to write the plot (PNG).
+        #[arg(long, default_value = "step-response.png")]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum AxisArg {
+    X,
+    Y,
+    Z,
 }
 
 fn main() -> ExitCode {
@@ -66,7 +92,149 @@ fn run(cli: Cli) -> Result<()> {
             pretty,
         } => locate(&image, &scene, pretty),
         Command::Check { scene, json } => check(&scene, json),
+        Command::StepResponse {
+            scene,
+            axis,
+            step_mm,
+            json,
+            out,
+        } => step_response(&scene, axis, step_mm, json, &out),
     }
+}
+
+/// The paper's figures (II-B) and the tolerance the issue accepts (±20 %).
+const PAPER_OVERSHOOT_PCT: f64 = 9.6;
+const PAPER_SETTLING_S: f64 = 0.014;
+
+fn step_response(
+    scene_path: &Path,
+    axis: AxisArg,
+    step_mm: f64,
+    json: bool,
+    out: &Path,
+) -> Result<()> {
+    use sim::world::rig::{Axis, RigConfig, step_response_with};
+    let scene = Scene::load(scene_path)?;
+    let chaser = scene.chaser.as_ref().with_context(|| {
+        format!(
+            "{}: the scene has no `chaser` section",
+            scene_path.display()
+        )
+    })?;
+    let physics = scene.physics.as_ref().with_context(|| {
+        format!(
+            "{}: the scene has no `physics` section",
+            scene_path.display()
+        )
+    })?;
+    let gains = physics
+        .gains()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+    if !(step_mm.is_finite() && step_mm != 0.0 && step_mm.abs() <= 50.0) {
+        bail!("--step-mm {step_mm}: must be non-zero and within ±50 mm");
+    }
+    let axis = match axis {
+        AxisArg::X => Axis::X,
+        AxisArg::Y => Axis::Y,
+        AxisArg::Z => Axis::Z,
+    };
+    let config = RigConfig {
+        gains,
+        ..RigConfig::default()
+    };
+    let t0 = Instant::now();
+    let r = step_response_with(&chaser.platform, &config, physics.timing(), axis, step_mm)
+        .map_err(|e| anyhow::anyhow!("{}: step response: {e}", scene_path.display()))?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let within = |v: f64, want: f64| (v - want).abs() <= 0.2 * want;
+    let overshoot_ok = within(r.overshoot_pct, PAPER_OVERSHOOT_PCT);
+    let settling_ok = within(r.settling_s, PAPER_SETTLING_S);
+    // The plot: displacement, the commanded step and the 2 % band.
+    let t_end = r.samples.last().map_or(0.0, |s| s.0);
+    let step_line = [(0.0, step_mm), (t_end, step_mm)];
+    let hi = [(0.0, r.final_mm * 1.02), (t_end, r.final_mm * 1.02)];
+    let lo = [(0.0, r.final_mm * 0.98), (t_end, r.final_mm * 0.98)];
+    let title = format!(
+        "{step_mm} mm step along {axis:?}: overshoot {:.1} %, settling {:.1} ms (paper 9.6 %, 14 ms)",
+        r.overshoot_pct,
+        r.settling_s * 1e3
+    );
+    sim::plot::line_plot(
+        out,
+        &title,
+        "time after the step (s)",
+        "top plate displacement (mm)",
+        &[
+            sim::plot::Series {
+                label: "top plate",
+                points: &r.samples,
+                dashed: false,
+            },
+            sim::plot::Series {
+                label: "command",
+                points: &step_line,
+                dashed: true,
+            },
+            sim::plot::Series {
+                label: "final +2 %",
+                points: &hi,
+                dashed: true,
+            },
+            sim::plot::Series {
+                label: "final -2 %",
+                points: &lo,
+                dashed: true,
+            },
+        ],
+    )?;
+    let v = json!({
+        "scene": scene_path.display().to_string(),
+        "axis": format!("{axis:?}").to_lowercase(),
+        "step_mm": step_mm,
+        "overshoot_pct": r.overshoot_pct,
+        "settling_s": r.settling_s,
+        "rise_s": r.rise_s,
+        "final_mm": r.final_mm,
+        "paper": { "overshoot_pct": PAPER_OVERSHOOT_PCT, "settling_s": PAPER_SETTLING_S, "tolerance": "±20 %" },
+        "within_tolerance": { "overshoot": overshoot_ok, "settling": settling_ok },
+        "physics": { "dt_s": physics.dt_s, "substeps": physics.substeps, "pgs_iterations": physics.pgs_iterations,
+                     "stiffness_n_per_m": gains.stiffness_n_per_m, "damping_n_s_per_m": gains.damping_n_s_per_m },
+        "plot": out.display().to_string(),
+        "wall_s": wall_s,
+    });
+    if json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        let mark = |ok: bool| {
+            if ok {
+                "within ±20 % of the paper"
+            } else {
+                "OUTSIDE ±20 % of the paper"
+            }
+        };
+        println!(
+            "{}: {step_mm} mm step along {:?}",
+            scene_path.display(),
+            axis
+        );
+        println!(
+            "  overshoot_pct {:.2} ({})",
+            r.overshoot_pct,
+            mark(overshoot_ok)
+        );
+        println!(
+            "  settling_s    {:.4} ({})",
+            r.settling_s,
+            mark(settling_ok)
+        );
+        println!(
+            "  rise_s {:.4}, final {:.4} mm; plot {}; {wall_s:.2} s wall",
+            r.rise_s,
+            r.final_mm,
+            out.display()
+        );
+    }
+    Ok(())
 }
 
 fn check(scene_path: &Path, json: bool) -> Result<()> {

@@ -171,7 +171,7 @@ pub struct ControllerConfig {
     pub lost_target_timeout_s: f64,
 }
 
-/// The physics step (see the sim-world docs for the choice).
+/// The physics step and the platforms' motor gains (see `world::rig` for the choice).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhysicsConfig {
@@ -179,6 +179,59 @@ pub struct PhysicsConfig {
     pub dt_s: f64,
     /// Solver substeps per step.
     pub substeps: u32,
+    /// Gauss-Seidel sweeps per substep.
+    #[serde(default = "default_pgs")]
+    pub pgs_iterations: u32,
+    /// Leg motor gains; absent, the gains tuned for this step (`world::rig`) are used.
+    #[serde(default)]
+    pub motor_gains: Option<GainsConfig>,
+}
+
+fn default_pgs() -> u32 {
+    6
+}
+
+/// Leg motor gains of both platforms (force-based motors).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsConfig {
+    /// Stiffness, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Damping, N·s/m.
+    pub damping_n_s_per_m: f64,
+}
+
+impl PhysicsConfig {
+    /// The Rapier step.
+    pub fn timing(&self) -> crate::world::rig::PhysicsTiming {
+        crate::world::rig::PhysicsTiming {
+            dt_s: self.dt_s,
+            substeps: self.substeps as usize,
+            pgs_iterations: self.pgs_iterations as usize,
+        }
+    }
+
+    /// The scene's gains, or those tuned for this step; an error names the field when
+    /// neither exists.
+    pub fn gains(&self) -> Result<crate::world::rig::MotorGains, SceneIssue> {
+        use crate::world::rig::{LegModel, MotorGains};
+        if let Some(g) = self.motor_gains {
+            return Ok(MotorGains {
+                stiffness_n_per_m: g.stiffness_n_per_m,
+                damping_n_s_per_m: g.damping_n_s_per_m,
+            });
+        }
+        MotorGains::tuned(LegModel::OneBody, self.timing()).ok_or_else(|| {
+            SceneIssue::new(
+                "physics.motor_gains",
+                format!(
+                    "no gains are tuned for dt {} s, {} substeps, {} sweeps: give them, or use \
+                     dt 0.001 s with 1 substep and 6 sweeps (or 2 and 2)",
+                    self.dt_s, self.substeps, self.pgs_iterations
+                ),
+            )
+        })
+    }
 }
 
 /// One docking attempt.
@@ -428,6 +481,16 @@ impl Scene {
             }
             if !(1..=64).contains(&p.substeps) {
                 return Err(SceneIssue::new("physics.substeps", "must be within 1..=64"));
+            }
+            if !(1..=64).contains(&p.pgs_iterations) {
+                return Err(SceneIssue::new(
+                    "physics.pgs_iterations",
+                    "must be within 1..=64",
+                ));
+            }
+            if let Some(g) = p.motor_gains {
+                check_positive("physics.motor_gains.stiffness_n_per_m", g.stiffness_n_per_m)?;
+                check_positive("physics.motor_gains.damping_n_s_per_m", g.damping_n_s_per_m)?;
             }
         }
         if let Some(e) = &self.episode {

@@ -253,3 +253,47 @@ fn check_refuses_bad_scenes_naming_the_field() {
         "nan.json",
     );
 }
+
+#[test]
+fn step_response_reproduces_the_papers_figures_and_plots() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let plot = dir.path().join("step.png").display().to_string();
+    let out = docksim(&[
+        "step-response",
+        "scenes/z-motion.json",
+        "--json",
+        "--out",
+        &plot,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let overshoot = v["overshoot_pct"].as_f64().expect("overshoot");
+    let settling = v["settling_s"].as_f64().expect("settling");
+    // Paper II-B: 9.6 % and 0.014 s, each within ±20 %.
+    assert!((overshoot - 9.6).abs() <= 0.2 * 9.6, "{overshoot}");
+    assert!((settling - 0.014).abs() <= 0.2 * 0.014, "{settling}");
+    let img = image::open(&plot).expect("a PNG plot");
+    assert!(img.width() > 100);
+    fails_with(
+        &[
+            "step-response",
+            "scenes/z-motion.json",
+            "--step-mm",
+            "0",
+            "--out",
+            &plot,
+        ],
+        "--step-mm",
+    );
+    let slow = edited(dir.path(), "slow.json", |v| {
+        v["physics"]["dt_s"] = 0.002.into()
+    });
+    fails_with(
+        &["step-response", &slow, "--out", &plot],
+        "physics.motor_gains",
+    );
+}
