@@ -1,4 +1,7 @@
-//! The simulated testbed world (paper II): the Stewart platforms' kinematics and their
-//! articulated Rapier model, for now.
+//! The simulated testbed world (paper II): the Stewart platforms' kinematics, their
+//! articulated Rapier model, the whole testbed (both platforms, gear, gripper, lock) and
+//! its classified contact events.
+pub mod contacts;
 pub mod rig;
 pub mod stewart;
+pub mod testbed;

@@ -1,0 +1,967 @@
+//! The whole testbed in one Rapier world (paper II, Fig. 1-5): the target Stewart platform
+//! hanging upside down with the landing gear (four tires) on its top plate, the chaser
+//! platform standing on the floor with the gripper (three cradles) on its top plate, and
+//! the lock of the paper's Microcontroller 2 (II-B: once the tires sit in the cradles, the
+//! gear is clamped to the gripper).
+//!
+//! # Frames and units
+//!
+//! - **O1** (DESIGN.md, paper Fig. 6): the navigation frame, mm, X1 forward, **Z1 down**.
+//!   This module's API speaks O1 and mm ([`GearPose`], O3 positions, `DVec3`/`DMat3`).
+//! - **World**: Rapier's frame, metres, **z up**, gravity −9.81 m/s² along −z. One fixed
+//!   isometry joins them: `p_world = Rx(π) · p_O1` (x = X1, y = −Y1, z = −Z1, no
+//!   translation; [`nav_to_world_mm`], [`world_to_nav_mm`]). Every conversion goes through
+//!   it.
+//! - The target's base frame has O1's axes (check.rs), so in the world it is rotated by
+//!   Rx(π): [`RigMount::hanging`]. The chaser's base frame is O1 turned 180° about X1, so in
+//!   the world it is upright ([`RigMount::upright`]).
+//! - Gear frame O2 = the target top frame moved `gear_drop_mm` along its z (same axes);
+//!   the tires' axles lie along y2 (parry cylinders are along their local y, so the tire
+//!   colliders need no rotation in the top frame). Gripper frame O3 = the chaser top frame
+//!   moved `gripper.height_mm` along its z, with axes `Rx(π)` of the top frame's (O1's axes
+//!   at home, like O2's at rest): `p_top = Rx(π) · p_O3 + (0, 0, height)`.
+//!
+//! # Payloads
+//!
+//! The gear and the gripper are colliders attached to the two top bodies, with zero density:
+//! they add no mass, so the rigs' tuned 1 mm step (9.6 %, 14 ms) is untouched. Each cradle
+//! is a cuboid pedestal from the top plate up to 1 mm ([`CRADLE_CLEARANCE_MM`]) below where
+//! its tire's bottom sits when docked (O3 `h_t_mm` below O2). Each cradle has a capture zone:
+//! a cuboid sensor of half-size `capture_tolerance_mm` centred where its keypoint (A, B, C)
+//! sits when docked; a tiny solid marker ball at each keypoint on the gear (seen only by the
+//! zones) makes the sensor intersection exact. Collision groups keep everything else apart:
+//! gear ↔ chaser platform and cradles; target platform ↔ chaser platform and cradles;
+//! markers ↔ zones.
+//!
+//! # Lock
+//!
+//! [`Testbed::try_lock`] checks each keypoint against its zone (the sensor intersection and
+//! the distance to the zone's centre against `capture_tolerance_mm`); when all three are in,
+//! one fixed joint clamps the target top body (the gear) to the chaser top body (the
+//! gripper) at their current relative pose (one joint fixes the two bodies fully; three
+//! would be redundant).
+use std::collections::HashMap;
+
+use controller::gear::{GearGeometry, GearPose};
+use glam::{DMat3, DQuat, DVec3, EulerRot, Quat, Vec3};
+use rapier3d::prelude::{
+    ActiveEvents, ColliderBuilder, ColliderHandle, FixedJointBuilder, Group, ImpulseJointHandle,
+    InteractionGroups, InteractionTestMode, PhysicsWorld, Pose, RigidBodyHandle,
+};
+
+use super::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
+use super::rig::{MM_PER_M, PhysicsTiming, RigConfig, RigMount, StewartRig};
+use super::stewart::{LegCommand, StewartError};
+use crate::check::{
+    chaser_base_to_nav, chaser_home_o3, chaser_platform_pose, target_base, target_platform_pose,
+};
+use crate::scene::{ChaserConfig, Scene, TargetConfig};
+
+/// Gap between a docked tire's bottom and its cradle's top, mm.
+pub const CRADLE_CLEARANCE_MM: f64 = 1.0;
+
+/// Radius of the keypoint marker balls, mm.
+const MARKER_RADIUS_MM: f64 = 0.25;
+
+/// Gravity along world z, m/s².
+pub const GRAVITY_M_S2: f64 = -9.81;
+
+const TARGET_GROUP: Group = Group::GROUP_1;
+const CHASER_GROUP: Group = Group::GROUP_2;
+const GEAR_GROUP: Group = Group::GROUP_3;
+const GRIPPER_GROUP: Group = Group::GROUP_4;
+const ZONE_GROUP: Group = Group::GROUP_5;
+const MARKER_GROUP: Group = Group::GROUP_6;
+
+const TIRE_NAMES: [&str; 4] = ["front_right", "front_left", "rear_b", "rear_c"];
+const CRADLE_LETTERS: [&str; 3] = ["a", "b", "c"];
+
+/// The rotation world ← O1: Rx(π).
+fn world_from_nav() -> DQuat {
+    DQuat::from_rotation_x(std::f64::consts::PI)
+}
+
+/// An O1 point (mm) in the world (mm).
+pub fn nav_to_world_mm(p: DVec3) -> DVec3 {
+    world_from_nav() * p
+}
+
+/// A world point (mm) in O1 (mm).
+pub fn world_to_nav_mm(p: DVec3) -> DVec3 {
+    world_from_nav().inverse() * p
+}
+
+fn to_m(v_mm: DVec3) -> Vec3 {
+    (v_mm / MM_PER_M).as_vec3()
+}
+
+fn to_mm(v_m: Vec3) -> DVec3 {
+    v_m.as_dvec3() * MM_PER_M
+}
+
+/// Why a testbed could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TestbedError {
+    /// A scene section the testbed needs is absent.
+    #[error("the scene has no `{0}` section (the testbed needs target, chaser and physics)")]
+    Missing(&'static str),
+    /// A scene value the testbed cannot use.
+    #[error("invalid `{field}`: {reason}")]
+    Invalid {
+        /// The field.
+        field: String,
+        /// Why.
+        reason: String,
+    },
+    /// A platform could not be built or commanded.
+    #[error("{platform} platform: {source}")]
+    Platform {
+        /// `target` or `chaser`.
+        platform: &'static str,
+        /// Why.
+        source: StewartError,
+    },
+}
+
+/// The outcome of [`Testbed::try_lock`]; `errors_mm[k]` is keypoint k's (A, B, C)
+/// distance from its capture zone's centre, mm.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LockResult {
+    /// All three keypoints were in their zones: the gear is clamped to the gripper.
+    Locked {
+        /// Distances, mm.
+        errors_mm: [f64; 3],
+    },
+    /// At least one keypoint was out; nothing was clamped.
+    Missed {
+        /// Distances, mm.
+        errors_mm: [f64; 3],
+        /// The keypoints that were out ([`KEYPOINT_NAMES`]: `front`, `rear_b`, `rear_c`)
+        /// and their distances, mm.
+        out: Vec<(&'static str, f64)>,
+    },
+}
+
+/// The simulated testbed: one Rapier world with both platforms, the gear and the gripper.
+pub struct Testbed {
+    world: PhysicsWorld,
+    target: StewartRig,
+    chaser: StewartRig,
+    target_cfg: TargetConfig,
+    chaser_cfg: ChaserConfig,
+    timing: PhysicsTiming,
+    time_s: f64,
+    steps: u64,
+    names: HashMap<ColliderHandle, ColliderInfo>,
+    tires: [ColliderHandle; 4],
+    cradles: [ColliderHandle; 3],
+    zones: [ColliderHandle; 3],
+    markers: [ColliderHandle; 3],
+    /// Zone centres in the chaser top frame, mm.
+    zone_centres_top_mm: [DVec3; 3],
+    /// Keypoints in the target top frame, mm.
+    keypoints_top_mm: [DVec3; 3],
+    collector: Collector,
+    lock: Option<ImpulseJointHandle>,
+}
+
+impl std::fmt::Debug for Testbed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Testbed")
+            .field("time_s", &self.time_s)
+            .field("steps", &self.steps)
+            .field("locked", &self.lock.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+impl Testbed {
+    /// Builds the testbed from a scene's `target`, `chaser`, `physics` (and `gear`)
+    /// sections: the target at the gear's rest pose, the chaser at home. Errors name a
+    /// missing section or the platform that could not be built.
+    pub fn new(scene: &Scene) -> Result<Self, TestbedError> {
+        let target_cfg = scene
+            .target
+            .clone()
+            .ok_or(TestbedError::Missing("target"))?;
+        let chaser_cfg = scene
+            .chaser
+            .clone()
+            .ok_or(TestbedError::Missing("chaser"))?;
+        let physics = scene.physics.ok_or(TestbedError::Missing("physics"))?;
+        let gains = physics.gains().map_err(|e| TestbedError::Invalid {
+            field: e.field,
+            reason: e.reason,
+        })?;
+        let timing = physics.timing();
+        let gravity = DVec3::new(0.0, 0.0, GRAVITY_M_S2);
+        let mut world = PhysicsWorld {
+            gravity: gravity.as_vec3(),
+            integration_parameters: timing.integration_parameters(),
+            ..PhysicsWorld::default()
+        };
+        let config = |group| RigConfig {
+            gains,
+            gravity_m_s2: gravity,
+            colliders: true,
+            collision_group: group,
+            ..RigConfig::default()
+        };
+        let w = world_from_nav();
+        let target_mount = RigMount {
+            translation_mm: nav_to_world_mm(target_base(&target_cfg)),
+            rotation: w,
+        };
+        let chaser_mount = RigMount {
+            translation_mm: nav_to_world_mm(DVec3::from_array(chaser_cfg.base_position_mm)),
+            rotation: (w * DQuat::from_mat3(&chaser_base_to_nav())).normalize(),
+        };
+        let rest = target_cfg.rest_pose();
+        let target = StewartRig::new_at(
+            &target_cfg.platform,
+            &config(TARGET_GROUP),
+            &target_mount,
+            &target_platform_pose(&target_cfg, &rest),
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.impulse_joints,
+        )
+        .map_err(|source| TestbedError::Platform {
+            platform: "target",
+            source,
+        })?;
+        let chaser = StewartRig::new(
+            &chaser_cfg.platform,
+            &config(CHASER_GROUP),
+            &chaser_mount,
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.impulse_joints,
+        )
+        .map_err(|source| TestbedError::Platform {
+            platform: "chaser",
+            source,
+        })?;
+
+        let events = ActiveEvents::COLLISION_EVENTS | ActiveEvents::CONTACT_FORCE_EVENTS;
+        let mut names = HashMap::new();
+        for (rig, side, role) in [
+            (&target, "target", ColliderRole::TargetPlatform),
+            (&chaser, "chaser", ColliderRole::ChaserPlatform),
+        ] {
+            let two_body = rig.pistons().is_some();
+            for (i, &h) in rig.colliders().iter().enumerate() {
+                let part = match (i, two_body) {
+                    (0, _) => "base".to_owned(),
+                    (1, _) => "top".to_owned(),
+                    (i, false) => format!("leg{}", i - 2),
+                    (i, true) if i % 2 == 0 => format!("leg{}", (i - 2) / 2),
+                    (i, true) => format!("piston{}", (i - 2) / 2),
+                };
+                if let Some(c) = world.colliders.get_mut(h) {
+                    c.set_active_events(events);
+                }
+                names.insert(
+                    h,
+                    ColliderInfo {
+                        name: format!("{side}.{part}"),
+                        role,
+                    },
+                );
+            }
+        }
+
+        // The gear, on the target top body: top frame = O2 frame moved up by gear_drop.
+        let gear: &GearGeometry = &scene.gear;
+        let drop = DVec3::Z * target_cfg.gear_drop_mm;
+        let r_tire = gear.tire_radius_mm;
+        let tires: [ColliderHandle; 4] = std::array::from_fn(|i| {
+            let centre = gear.tire_centres()[i] + drop;
+            let c = ColliderBuilder::cylinder(
+                (gear.tire_width_mm / 2.0 / MM_PER_M) as f32,
+                (r_tire / MM_PER_M) as f32,
+            )
+            .translation(to_m(centre))
+            .density(0.0)
+            .collision_groups(groups(GEAR_GROUP, CHASER_GROUP | GRIPPER_GROUP))
+            .active_events(events)
+            .build();
+            let h = world
+                .colliders
+                .insert_with_parent(c, target.top(), &mut world.bodies);
+            names.insert(
+                h,
+                ColliderInfo {
+                    name: format!("target.tire.{}", TIRE_NAMES[i]),
+                    role: ColliderRole::Tire(i),
+                },
+            );
+            h
+        });
+        let keypoints_top_mm: [DVec3; 3] = gear.keypoints().map(|k| k + drop);
+        let markers: [ColliderHandle; 3] = std::array::from_fn(|k| {
+            let c = ColliderBuilder::ball((MARKER_RADIUS_MM / MM_PER_M) as f32)
+                .translation(to_m(keypoints_top_mm[k]))
+                .density(0.0)
+                .collision_groups(groups(MARKER_GROUP, ZONE_GROUP))
+                .active_events(ActiveEvents::COLLISION_EVENTS)
+                .build();
+            let h = world
+                .colliders
+                .insert_with_parent(c, target.top(), &mut world.bodies);
+            names.insert(
+                h,
+                ColliderInfo {
+                    name: format!("target.gear.keypoint_{}", CRADLE_LETTERS[k]),
+                    role: ColliderRole::Keypoint(k),
+                },
+            );
+            h
+        });
+
+        // The gripper, on the chaser top body: p_top = Rx(π)·p_O3 + (0, 0, height).
+        let g = &chaser_cfg.gripper;
+        let h_t = chaser_cfg.mechanism.h_t_mm;
+        let o3_to_top = |p: DVec3| DVec3::new(p.x, -p.y, -p.z) + DVec3::Z * g.height_mm;
+        // Where each keypoint sits when docked: h_t above O3 (−Z in O3's axes).
+        let zone_centres_top_mm: [DVec3; 3] =
+            gear.keypoints().map(|k| o3_to_top(k - DVec3::Z * h_t));
+        let plate_top_mm: f64 = 10.0; // the rig's top-plate disc spans 0..10 mm of the top frame
+        let cradle_top = g.height_mm + h_t - r_tire - CRADLE_CLEARANCE_MM;
+        let mut cradles = [ColliderHandle::invalid(); 3];
+        let mut zones = [ColliderHandle::invalid(); 3];
+        for k in 0..3 {
+            let centre = zone_centres_top_mm[k];
+            let half_y = if k == 0 {
+                gear.front_tire_spacing_mm / 2.0 + gear.tire_width_mm / 2.0 + 5.0
+            } else {
+                gear.tire_width_mm / 2.0 + 5.0
+            };
+            let bottom = plate_top_mm.min(cradle_top - 2.0);
+            let half = DVec3::new(20.0, half_y, (cradle_top - bottom) / 2.0) / MM_PER_M;
+            let c = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
+                .translation(to_m(DVec3::new(
+                    centre.x,
+                    centre.y,
+                    (cradle_top + bottom) / 2.0,
+                )))
+                .density(0.0)
+                .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
+                .active_events(events)
+                .build();
+            cradles[k] = world
+                .colliders
+                .insert_with_parent(c, chaser.top(), &mut world.bodies);
+            names.insert(
+                cradles[k],
+                ColliderInfo {
+                    name: format!("chaser.gripper.cradle_{}", CRADLE_LETTERS[k]),
+                    role: ColliderRole::Cradle(k),
+                },
+            );
+            let tol = (g.capture_tolerance_mm / MM_PER_M) as f32;
+            let z = ColliderBuilder::cuboid(tol, tol, tol)
+                .translation(to_m(centre))
+                .sensor(true)
+                .density(0.0)
+                .collision_groups(groups(ZONE_GROUP, MARKER_GROUP))
+                .active_events(ActiveEvents::COLLISION_EVENTS)
+                .build();
+            zones[k] = world
+                .colliders
+                .insert_with_parent(z, chaser.top(), &mut world.bodies);
+            names.insert(
+                zones[k],
+                ColliderInfo {
+                    name: format!("chaser.gripper.zone_{}", CRADLE_LETTERS[k]),
+                    role: ColliderRole::Zone(k),
+                },
+            );
+        }
+
+        Ok(Self {
+            world,
+            target,
+            chaser,
+            target_cfg,
+            chaser_cfg,
+            timing,
+            time_s: 0.0,
+            steps: 0,
+            names,
+            tires,
+            cradles,
+            zones,
+            markers,
+            zone_centres_top_mm,
+            keypoints_top_mm,
+            collector: Collector::default(),
+            lock: None,
+        })
+    }
+
+    /// One physics step of `dt_s`; returns the step's classified events, sorted
+    /// ([`crate::world::contacts`]).
+    pub fn step(&mut self) -> Vec<ContactEvent> {
+        self.world.step_with_events(&(), &self.collector);
+        self.steps += 1;
+        self.time_s = self.steps as f64 * self.timing.dt_s;
+        self.collector.drain(
+            self.time_s,
+            &self.names,
+            &self.zones,
+            &self.markers,
+            &self.world.narrow_phase,
+        )
+    }
+
+    /// Commands the target platform so that the gear goes to `gear_pose` (O1).
+    pub fn command_target(&mut self, gear_pose: &GearPose) -> Result<LegCommand, TestbedError> {
+        let pose = target_platform_pose(&self.target_cfg, gear_pose);
+        self.target
+            .set_pose_target(&mut self.world.impulse_joints, &pose, None)
+            .map_err(|source| TestbedError::Platform {
+                platform: "target",
+                source,
+            })
+    }
+
+    /// [`Self::command_target`] for a gear moving at `rates` (d/dt of the pose's fields:
+    /// X1, Y1, Z1 mm/s, then roll, pitch, yaw deg/s, as [`crate::motion::RealizedMotion::rates`]
+    /// gives them): the legs' speeds (a central difference of the inverse kinematics over
+    /// ±1 ms) go to the motors as feed-forward.
+    pub fn command_target_moving(
+        &mut self,
+        gear_pose: &GearPose,
+        rates: [f64; 6],
+    ) -> Result<LegCommand, TestbedError> {
+        const H_S: f64 = 1e-3;
+        let shifted = |sign: f64| {
+            let d = |k: usize| sign * rates[k] * H_S;
+            let g = GearPose {
+                position_mm: gear_pose.position_mm + DVec3::new(d(0), d(1), d(2)),
+                roll_deg: gear_pose.roll_deg + d(3),
+                pitch_deg: gear_pose.pitch_deg + d(4),
+                yaw_deg: gear_pose.yaw_deg + d(5),
+            };
+            self.target
+                .geometry()
+                .leg_lengths(&target_platform_pose(&self.target_cfg, &g))
+        };
+        let (plus, minus) = (shifted(1.0), shifted(-1.0));
+        let velocity: [f64; 6] = std::array::from_fn(|leg| (plus[leg] - minus[leg]) / (2.0 * H_S));
+        let pose = target_platform_pose(&self.target_cfg, gear_pose);
+        self.target
+            .set_pose_target(&mut self.world.impulse_joints, &pose, Some(velocity))
+            .map_err(|source| TestbedError::Platform {
+                platform: "target",
+                source,
+            })
+    }
+
+    /// Commands the chaser platform so that O3 goes to `o3_nav_mm` (O1, mm) with the
+    /// gripper's axes turned by `rotation_nav` (gripper → O1; identity at home).
+    pub fn command_chaser(
+        &mut self,
+        o3_nav_mm: DVec3,
+        rotation_nav: DMat3,
+    ) -> Result<LegCommand, TestbedError> {
+        let pose = chaser_platform_pose(&self.chaser_cfg, o3_nav_mm, rotation_nav);
+        self.chaser
+            .set_pose_target(&mut self.world.impulse_joints, &pose, None)
+            .map_err(|source| TestbedError::Platform {
+                platform: "chaser",
+                source,
+            })
+    }
+
+    /// The rotation O1 ← body frame and the body origin in O1 (mm).
+    fn body_in_nav(&self, body: RigidBodyHandle) -> (DQuat, DVec3) {
+        let b = &self.world.bodies[body];
+        let w_inv = world_from_nav().inverse();
+        (
+            (w_inv * b.rotation().as_dquat()).normalize(),
+            w_inv * to_mm(b.translation()),
+        )
+    }
+
+    /// The gear's true pose (O2 in O1, from the target top body; ground truth).
+    pub fn gear_pose(&self) -> GearPose {
+        let (q, p) = self.body_in_nav(self.target.top());
+        let (yaw, pitch, roll) = q.to_euler(EulerRot::ZYX);
+        GearPose {
+            position_mm: p + q * (DVec3::Z * self.target_cfg.gear_drop_mm),
+            roll_deg: roll.to_degrees(),
+            pitch_deg: pitch.to_degrees(),
+            yaw_deg: yaw.to_degrees(),
+        }
+    }
+
+    /// The gripper's true O3 in O1 (mm) and its rotation gripper → O1 (ground truth).
+    pub fn o3(&self) -> (DVec3, DMat3) {
+        let (q, p) = self.body_in_nav(self.chaser.top());
+        let o3 = p + q * (DVec3::Z * self.chaser_cfg.gripper.height_mm);
+        let r = DMat3::from_quat(q) * DMat3::from_rotation_x(std::f64::consts::PI);
+        (o3, r)
+    }
+
+    /// O3 at the chaser's home pose (O1, mm).
+    pub fn home_o3(&self) -> DVec3 {
+        chaser_home_o3(&self.chaser_cfg)
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Physics steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The step.
+    pub fn timing(&self) -> PhysicsTiming {
+        self.timing
+    }
+
+    /// The Rapier world (bodies, colliders, joints; for renderers and logs).
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    /// The target platform.
+    pub fn target(&self) -> &StewartRig {
+        &self.target
+    }
+
+    /// The chaser platform.
+    pub fn chaser(&self) -> &StewartRig {
+        &self.chaser
+    }
+
+    /// A collider's name and role (every collider of the testbed has one).
+    pub fn collider_info(&self, h: ColliderHandle) -> Option<&ColliderInfo> {
+        self.names.get(&h)
+    }
+
+    /// The four tire colliders (`TireId::ALL` order).
+    pub fn tires(&self) -> [ColliderHandle; 4] {
+        self.tires
+    }
+
+    /// The three cradle colliders (A, B, C).
+    pub fn cradles(&self) -> [ColliderHandle; 3] {
+        self.cradles
+    }
+
+    /// The three capture-zone sensors (A, B, C).
+    pub fn zones(&self) -> [ColliderHandle; 3] {
+        self.zones
+    }
+
+    /// Whether the gear is clamped to the gripper.
+    pub fn is_locked(&self) -> bool {
+        self.lock.is_some()
+    }
+
+    /// Each keypoint's (A, B, C) distance from its capture zone's centre, mm.
+    pub fn keypoint_errors_mm(&self) -> [f64; 3] {
+        let t = *self.world.bodies[self.target.top()].position();
+        let c = *self.world.bodies[self.chaser.top()].position();
+        std::array::from_fn(|k| {
+            let kp = to_mm(t.transform_point(to_m(self.keypoints_top_mm[k])));
+            let zc = to_mm(c.transform_point(to_m(self.zone_centres_top_mm[k])));
+            kp.distance(zc)
+        })
+    }
+
+    /// Microcontroller 2 (paper II-B): clamps the gear to the gripper when every keypoint
+    /// is in its capture zone (sensor intersection and distance within
+    /// `capture_tolerance_mm`); see the module docs. Already locked: `Locked` again.
+    pub fn try_lock(&mut self) -> LockResult {
+        let errors_mm = self.keypoint_errors_mm();
+        let tol = self.chaser_cfg.gripper.capture_tolerance_mm;
+        let out: Vec<(&'static str, f64)> = (0..3)
+            .filter(|&k| {
+                let sensed = self
+                    .world
+                    .narrow_phase
+                    .intersection_pair(self.zones[k], self.markers[k])
+                    .unwrap_or(false);
+                !(sensed && errors_mm[k] <= tol)
+            })
+            .map(|k| (KEYPOINT_NAMES[k], errors_mm[k]))
+            .collect();
+        if self.lock.is_some() {
+            return LockResult::Locked { errors_mm };
+        }
+        if !out.is_empty() {
+            return LockResult::Missed { errors_mm, out };
+        }
+        // One fixed joint at O3, keeping the current relative pose.
+        let t = *self.world.bodies[self.target.top()].position();
+        let c = *self.world.bodies[self.chaser.top()].position();
+        let o3_world = c * Pose::from_parts(
+            to_m(DVec3::Z * self.chaser_cfg.gripper.height_mm),
+            Quat::IDENTITY,
+        );
+        let joint = FixedJointBuilder::new()
+            .local_frame1(t.inverse() * o3_world)
+            .local_frame2(c.inverse() * o3_world)
+            .contacts_enabled(false);
+        self.lock = Some(self.world.impulse_joints.insert(
+            self.target.top(),
+            self.chaser.top(),
+            joint,
+            true,
+        ));
+        LockResult::Locked { errors_mm }
+    }
+
+    /// Every body's translation and rotation bits (f32), in handle order: for determinism
+    /// checks.
+    pub fn state_bits(&self) -> Vec<[u32; 7]> {
+        let mut v: Vec<(RigidBodyHandle, [u32; 7])> = self
+            .world
+            .bodies
+            .iter()
+            .map(|(h, b)| {
+                let t = b.translation();
+                let q = *b.rotation();
+                (
+                    h,
+                    [
+                        t.x.to_bits(),
+                        t.y.to_bits(),
+                        t.z.to_bits(),
+                        q.x.to_bits(),
+                        q.y.to_bits(),
+                        q.z.to_bits(),
+                        q.w.to_bits(),
+                    ],
+                )
+            })
+            .collect();
+        v.sort_by_key(|(h, _)| h.into_raw_parts());
+        v.into_iter().map(|(_, b)| b).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::contacts::ContactKind;
+    use std::path::Path;
+
+    const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/z-motion.json");
+
+    fn scene() -> Scene {
+        Scene::load(Path::new(SCENE)).unwrap()
+    }
+
+    fn run(tb: &mut Testbed, seconds: f64, events: &mut Vec<ContactEvent>) {
+        let n = (seconds / tb.timing().dt_s).round() as usize;
+        for _ in 0..n {
+            events.extend(tb.step());
+        }
+    }
+
+    /// O3 where the chaser docks: `h_t_mm` below O2 (Z1 down), aligned with the gear.
+    fn docking_o3(s: &Scene, gear: &GearPose) -> DVec3 {
+        gear.position_mm + DVec3::Z * s.chaser.as_ref().unwrap().mechanism.h_t_mm
+    }
+
+    /// Moves O3 from where it is to `goal` in a straight line at `speed_mm_s`, then holds.
+    fn fly(
+        tb: &mut Testbed,
+        goal: DVec3,
+        rotation: DMat3,
+        speed_mm_s: f64,
+        hold_s: f64,
+        events: &mut Vec<ContactEvent>,
+    ) {
+        let start = tb.o3().0;
+        let dt = tb.timing().dt_s;
+        let travel = start.distance(goal) / speed_mm_s;
+        let n = (travel / dt).ceil() as usize;
+        for i in 1..=n {
+            let f = (i as f64 / n as f64).min(1.0);
+            tb.command_chaser(start.lerp(goal, f), rotation).unwrap();
+            events.extend(tb.step());
+        }
+        tb.command_chaser(goal, rotation).unwrap();
+        run(tb, hold_s, events);
+    }
+
+    #[test]
+    fn euler_convention_matches_gear_pose() {
+        let g = GearPose {
+            position_mm: DVec3::ZERO,
+            roll_deg: 3.0,
+            pitch_deg: -5.0,
+            yaw_deg: 7.0,
+        };
+        let q = DQuat::from_mat3(&g.gear_to_nav());
+        let (yaw, pitch, roll) = q.to_euler(EulerRot::ZYX);
+        assert!((roll.to_degrees() - 3.0).abs() < 1e-9);
+        assert!((pitch.to_degrees() + 5.0).abs() < 1e-9);
+        assert!((yaw.to_degrees() - 7.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn missing_sections_are_named() {
+        let mut s = scene();
+        s.physics = None;
+        let e = Testbed::new(&s).unwrap_err().to_string();
+        assert!(e.contains("`physics`"), "{e}");
+        s.chaser = None;
+        let e = Testbed::new(&s).unwrap_err().to_string();
+        assert!(e.contains("`chaser`"), "{e}");
+    }
+
+    #[test]
+    fn rest_pose_and_home_hold() {
+        let s = scene();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut events = Vec::new();
+        run(&mut tb, 0.5, &mut events);
+        assert!(events.is_empty(), "{events:?}");
+        let rest = s.target.as_ref().unwrap().rest_pose();
+        let (dp, da) = tb.gear_pose().error_to(&rest);
+        assert!(dp < 0.1 && da < 0.01, "gear {dp} mm {da} deg");
+        let (o3, r) = tb.o3();
+        let h_ct = s.chaser.as_ref().unwrap().mechanism.h_ct_mm;
+        let expected = rest.position_mm + DVec3::Z * h_ct;
+        assert!(o3.distance(expected) < 0.1, "O3 {o3} vs {expected}");
+        assert!(o3.distance(tb.home_o3()) < 0.1);
+        assert!(
+            (r - DMat3::IDENTITY)
+                .abs()
+                .to_cols_array()
+                .iter()
+                .all(|x| *x < 1e-4)
+        );
+    }
+
+    #[test]
+    fn docking_senses_three_zones_and_locks() {
+        let s = scene();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut events = Vec::new();
+        run(&mut tb, 0.05, &mut events);
+        let rest = s.target.as_ref().unwrap().rest_pose();
+        // Not docked yet: a lock misses all three.
+        assert!(matches!(tb.try_lock(), LockResult::Missed { ref out, .. } if out.len() == 3));
+        fly(
+            &mut tb,
+            docking_o3(&s, &rest),
+            rest.gear_to_nav(),
+            100.0,
+            0.1,
+            &mut events,
+        );
+        let zones: Vec<&str> = events
+            .iter()
+            .filter_map(|e| match e.kind {
+                ContactKind::TireInCradleZone { tire } => Some(tire),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(zones, ["front", "rear_b", "rear_c"], "{events:?}");
+        assert!(
+            events
+                .iter()
+                .all(|e| e.kind != ContactKind::UndesiredCollision),
+            "{events:?}"
+        );
+        match tb.try_lock() {
+            LockResult::Locked { errors_mm } => {
+                assert!(errors_mm.iter().all(|e| *e < 0.5), "{errors_mm:?}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(tb.is_locked());
+        // Locked, the two stay together.
+        run(&mut tb, 0.1, &mut events);
+        assert!(tb.keypoint_errors_mm().iter().all(|e| *e < 0.5));
+    }
+
+    #[test]
+    fn lock_ten_mm_off_misses_naming_the_tire() {
+        let s = scene();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut events = Vec::new();
+        let rest = s.target.as_ref().unwrap().rest_pose();
+        // 10 mm along Y1: every keypoint is out by 10 mm (the cradles still clear the
+        // tires: the cradles sit below them).
+        let goal = docking_o3(&s, &rest) + DVec3::Y * 10.0;
+        fly(&mut tb, goal, rest.gear_to_nav(), 100.0, 0.1, &mut events);
+        match tb.try_lock() {
+            LockResult::Missed { errors_mm, out } => {
+                let names: Vec<&str> = out.iter().map(|o| o.0).collect();
+                assert_eq!(names, ["front", "rear_b", "rear_c"]);
+                assert!(
+                    errors_mm.iter().all(|e| (e - 10.0).abs() < 0.5),
+                    "{errors_mm:?}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(!tb.is_locked());
+        // A yaw about A moves only the rear points out: the miss names them, not the front.
+        let mut tb = Testbed::new(&s).unwrap();
+        let a = s.gear.keypoints()[0];
+        let yaw = DMat3::from_rotation_z(5f64.to_radians());
+        let dock = docking_o3(&s, &rest);
+        // O3 moved so that A stays put under the yawed gripper.
+        let o3 = dock + a - yaw * a;
+        fly(&mut tb, o3, yaw, 100.0, 0.1, &mut events);
+        match tb.try_lock() {
+            LockResult::Missed { out, .. } => {
+                let names: Vec<&str> = out.iter().map(|o| o.0).collect();
+                assert_eq!(names, ["rear_b", "rear_c"], "{out:?}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn pushing_into_the_tires_off_centre_collides() {
+        let s = scene();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut events = Vec::new();
+        let rest = s.target.as_ref().unwrap().rest_pose();
+        // 15 mm forward and 10 mm above the docking height: the cradles press into the
+        // tires off-centre, the keypoints outside their zones.
+        let goal = docking_o3(&s, &rest) + DVec3::new(15.0, 0.0, -10.0);
+        fly(&mut tb, goal, rest.gear_to_nav(), 100.0, 0.1, &mut events);
+        let hits: Vec<&ContactEvent> = events
+            .iter()
+            .filter(|e| e.kind == ContactKind::UndesiredCollision)
+            .collect();
+        assert!(!hits.is_empty(), "{events:?}");
+        assert!(hits.iter().all(|e| e.bodies.0.starts_with("target.tire.")
+            && e.bodies.1.starts_with("chaser.gripper.cradle_")));
+        assert!(
+            hits.iter()
+                .any(|e| e.relative_speed_mm_s > 1.0 && e.force_n > 0.0),
+            "{hits:?}"
+        );
+        assert!(matches!(tb.try_lock(), LockResult::Missed { .. }));
+    }
+
+    #[test]
+    fn same_commands_give_the_same_bits() {
+        let s = scene();
+        let target = s.target.as_ref().unwrap();
+        let motion = target.motion.realize(s.episode.map_or(0, |e| e.seed));
+        let rest = target.rest_pose();
+        let go = || {
+            let mut tb = Testbed::new(&s).unwrap();
+            let home = tb.home_o3();
+            for i in 0..300 {
+                let t = tb.time_s();
+                tb.command_target(&motion.pose_at(&rest, t)).unwrap();
+                tb.command_chaser(home - DVec3::Z * (0.1 * i as f64), DMat3::IDENTITY)
+                    .unwrap();
+                tb.step();
+            }
+            tb.state_bits()
+        };
+        let (a, b) = (go(), go());
+        assert!(!a.is_empty());
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn target_follows_the_z_motion() {
+        let s = scene();
+        let target = s.target.as_ref().unwrap();
+        let motion = target.motion.realize(s.episode.map_or(0, |e| e.seed));
+        let rest = target.rest_pose();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut worst = 0.0f64;
+        // 2 s: through the first quarter period's steepest stretch (17.9 mm/s at t = 0).
+        let n = (2.0 / tb.timing().dt_s).round() as usize;
+        for _ in 0..n {
+            let t = tb.time_s();
+            let cmd = tb.command_target(&motion.pose_at(&rest, t)).unwrap();
+            assert!(!cmd.is_clamped());
+            tb.step();
+            let (dp, _) = tb.gear_pose().error_to(&motion.pose_at(&rest, tb.time_s()));
+            worst = worst.max(dp);
+        }
+        eprintln!("z-motion tracking: worst {worst:.4} mm");
+        assert!(worst < 1.0, "worst {worst} mm");
+        // With the legs' speeds as feed-forward the lag shrinks.
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut worst_ff = 0.0f64;
+        for _ in 0..n {
+            let t = tb.time_s();
+            let cmd = tb
+                .command_target_moving(&motion.pose_at(&rest, t), motion.rates(t))
+                .unwrap();
+            assert!(!cmd.is_clamped());
+            tb.step();
+            let (dp, _) = tb.gear_pose().error_to(&motion.pose_at(&rest, tb.time_s()));
+            worst_ff = worst_ff.max(dp);
+        }
+        eprintln!("z-motion tracking with feed-forward: worst {worst_ff:.4} mm");
+        assert!(worst_ff < worst, "{worst_ff} vs {worst} mm");
+    }
+
+    /// Overshoot (%) and 2 % settling time (s, interpolated) of a step record `(t, x)`
+    /// whose final value is the mean of its last 10 %.
+    fn overshoot_and_settling(samples: &[(f64, f64)]) -> (f64, f64) {
+        let n = samples.len();
+        let tail = &samples[n - n / 10..];
+        let fin = tail.iter().map(|s| s.1).sum::<f64>() / tail.len() as f64;
+        let y: Vec<(f64, f64)> = samples.iter().map(|&(t, x)| (t, x / fin)).collect();
+        let peak = y.iter().map(|s| s.1).fold(f64::MIN, f64::max);
+        let i = y.iter().rposition(|s| (s.1 - 1.0).abs() > 0.02).unwrap();
+        let level = if y[i].1 > 1.0 { 1.02 } else { 0.98 };
+        let ((t0, y0), (t1, y1)) = (y[i], y[i + 1]);
+        let ts = t0 + (t1 - t0) * (level - y0) / (y1 - y0);
+        ((peak - 1.0).max(0.0) * 100.0, ts)
+    }
+
+    /// The payloads are massless: both platforms keep the paper's 1 mm step (II-B: 9.6 %
+    /// overshoot, 0.014 s settling, each ± 20 %) inside the whole testbed.
+    #[test]
+    fn payloads_keep_the_paper_step() {
+        let s = scene();
+        let rest = s.target.as_ref().unwrap().rest_pose();
+        let mut tb = Testbed::new(&s).unwrap();
+        let mut events = Vec::new();
+        run(&mut tb, 0.1, &mut events);
+        let (g0, o0) = (tb.gear_pose().position_mm, tb.o3().0);
+        // 1 mm along −Z1 for both: the gear up into its platform, O3 up away from its base.
+        let mut gear = rest;
+        gear.position_mm.z -= 1.0;
+        tb.command_target(&gear).unwrap();
+        tb.command_chaser(o0 - DVec3::Z, DMat3::IDENTITY).unwrap();
+        let (mut tr, mut ch) = (vec![(0.0, 0.0)], vec![(0.0, 0.0)]);
+        let n = (0.2 / tb.timing().dt_s).round() as usize;
+        for k in 1..=n {
+            events.extend(tb.step());
+            let t = k as f64 * tb.timing().dt_s;
+            tr.push((t, g0.z - tb.gear_pose().position_mm.z));
+            ch.push((t, o0.z - tb.o3().0.z));
+        }
+        assert!(events.is_empty(), "{events:?}");
+        for (what, rec) in [("target", &tr), ("chaser", &ch)] {
+            let (os, ts) = overshoot_and_settling(rec);
+            eprintln!("{what}: 1 mm step overshoot {os:.2} %, settling {ts:.4} s");
+            assert!((os - 9.6).abs() <= 0.2 * 9.6, "{what}: overshoot {os:.2} %");
+            assert!(
+                (ts - 0.014).abs() <= 0.2 * 0.014,
+                "{what}: settling {ts:.4} s"
+            );
+        }
+    }
+}
