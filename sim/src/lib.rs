@@ -5,6 +5,7 @@
 pub mod check;
 pub mod motion;
 pub mod plot;
+pub mod render;
 pub mod scene;
 pub mod world;
 

@@ -1,0 +1,576 @@
+//! The renderer: one wgpu instance, adapter, device, queue and pipeline for every frame,
+//! an RGBA8 colour target and a Depth32Float depth target (depth test on), the meshes
+//! it holds, and the draw call.
+
+use std::time::Duration;
+
+use bytemuck::{Pod, Zeroable};
+use controller::camera::Camera;
+use glam::DVec3;
+use image::RgbaImage;
+
+use super::camera::projection;
+use super::error::RenderError;
+use super::mesh::Mesh;
+use super::readback::Readback;
+
+/// Colour target format: linear (not sRGB), so stored bytes are the shader's outputs.
+pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// Depth target format.
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Near plane, mm.
+pub const NEAR_MM: f64 = 10.0;
+/// Far plane, mm.
+pub const FAR_MM: f64 = 100_000.0;
+/// Samples per pixel (MSAA, resolved into the colour target), in order of preference: the
+/// first the adapter supports for both targets' formats, else 1. Anti-aliased edges keep
+/// the tires' image centroids within a small fraction of a pixel of their areas'.
+pub const MSAA_SAMPLES: [u32; 2] = [8, 4];
+/// How long a frame may take to render and read back (llvmpipe can be slow).
+pub const READBACK_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// A mesh registered with a [`Renderer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct MeshId(pub usize);
+
+/// One mesh drawn once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Instance {
+    /// Which mesh.
+    pub mesh_id: MeshId,
+    /// Model → camera frame (OpenCV axes, mm), column-major (`model[c]` is column c).
+    pub model: [[f32; 4]; 4],
+    /// Linear RGB albedo, 0..1.
+    pub colour: [f32; 3],
+}
+
+/// Ambient plus one directional light, Lambertian.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Light {
+    /// Unit vector toward the light, camera frame.
+    pub to_light_cam: DVec3,
+    /// Ambient term (fraction of the albedo).
+    pub ambient: f64,
+    /// Weight of the directional term.
+    pub diffuse: f64,
+}
+
+/// What one frame draws.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrawList {
+    /// The instances, in any order (depth-tested).
+    pub instances: Vec<Instance>,
+    /// The light.
+    pub light: Light,
+    /// Linear RGB of pixels nothing covers.
+    pub background: [f32; 3],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct Globals {
+    proj: [[f32; 4]; 4],
+    to_light: [f32; 4],
+    shading: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct InstanceRaw {
+    model: [[f32; 4]; 4],
+    colour: [f32; 4],
+}
+
+const INSTANCE_SIZE: u64 = std::mem::size_of::<InstanceRaw>() as u64;
+
+#[derive(Debug)]
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+}
+
+/// The offscreen renderer. Built once; every frame reuses its device and pipeline.
+#[derive(Debug)]
+pub struct Renderer {
+    info: wgpu::AdapterInfo,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    globals: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    msaa_view: Option<wgpu::TextureView>,
+    samples: u32,
+    depth_view: wgpu::TextureView,
+    readback: Readback,
+    instances: wgpu::Buffer,
+    instance_capacity: u64,
+    meshes: Vec<GpuMesh>,
+    width: u32,
+    height: u32,
+    pub(super) gear_meshes: Option<super::gear::GearMeshes>,
+}
+
+fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
+    let names: Vec<String> = adapters
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
+            format!("{} ({:?})", i.name, i.backend)
+        })
+        .collect();
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names.join(", ")
+    }
+}
+
+/// The adapter: the one `WGPU_ADAPTER_NAME` names (a case-insensitive substring), else
+/// wgpu's default choice among the backends `WGPU_BACKEND` allows.
+async fn pick_adapter(
+    instance: &wgpu::Instance,
+    backends: wgpu::Backends,
+) -> Result<wgpu::Adapter, RenderError> {
+    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
+        let adapters = instance.enumerate_adapters(backends).await;
+        let lower = wanted.to_lowercase();
+        let found = adapter_list(&adapters);
+        return adapters
+            .into_iter()
+            .find(|a| a.get_info().name.to_lowercase().contains(&lower))
+            .ok_or(RenderError::AdapterNotNamed { wanted, found });
+    }
+    instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::from_env().unwrap_or_default(),
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| RenderError::NoAdapter {
+            backends: format!("{backends:?}"),
+            reason: e.to_string(),
+        })
+}
+
+impl Renderer {
+    /// A renderer of `width × height` frames on the adapter the environment picks
+    /// (`WGPU_BACKEND`, `WGPU_ADAPTER_NAME`, `WGPU_POWER_PREF`).
+    /// Anti-aliased with the most samples per pixel the adapter supports.
+    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
+        Self::with_max_samples(width, height, u32::MAX)
+    }
+
+    /// As [`Self::new`] with at most `max_samples` samples per pixel (1: no
+    /// anti-aliasing, each pixel sampled at its centre).
+    pub fn with_max_samples(
+        width: u32,
+        height: u32,
+        max_samples: u32,
+    ) -> Result<Self, RenderError> {
+        pollster::block_on(Self::new_async(width, height, max_samples))
+    }
+
+    async fn new_async(width: u32, height: u32, max_samples: u32) -> Result<Self, RenderError> {
+        if width == 0 || height == 0 {
+            return Err(RenderError::BadSize {
+                width,
+                height,
+                reason: "both sides must be positive".into(),
+            });
+        }
+        let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pick_adapter(&instance, backends).await?;
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        if width > limits.max_texture_dimension_2d || height > limits.max_texture_dimension_2d {
+            return Err(RenderError::BadSize {
+                width,
+                height,
+                reason: format!(
+                    "{} holds textures up to {} px a side",
+                    info.name, limits.max_texture_dimension_2d
+                ),
+            });
+        }
+        // The most samples both formats support: 8 needs the adapter-specific format
+        // features, 4 is WebGPU's guarantee for these formats, 1 the fallback.
+        let specific = adapter
+            .features()
+            .contains(wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES);
+        let samples = MSAA_SAMPLES
+            .iter()
+            .copied()
+            .find(|&n| {
+                n <= max_samples
+                    && (n == 4 || specific)
+                    && [COLOR_FORMAT, DEPTH_FORMAT].iter().all(|f| {
+                        adapter
+                            .get_texture_format_features(*f)
+                            .flags
+                            .sample_count_supported(n)
+                    })
+            })
+            .unwrap_or(1);
+        let required_features = if samples == 4 || samples == 1 {
+            wgpu::Features::empty()
+        } else {
+            wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES
+        };
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("docksim"),
+                required_features,
+                required_limits: limits,
+                ..Default::default()
+            })
+            .await
+            .map_err(|source| RenderError::Device {
+                adapter: info.name.clone(),
+                source,
+            })?;
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("docksim shader"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: std::mem::size_of::<Globals>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("globals"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &bgl,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("docksim"),
+            bind_group_layouts: &[Some(&bgl)],
+            immediate_size: 0,
+        });
+        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let instance_attrs = wgpu::vertex_attr_array![
+            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4
+        ];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("docksim"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<[f32; 6]>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &vertex_attrs,
+                    }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: INSTANCE_SIZE,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance_attrs,
+                    }),
+                ],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                // Closed meshes and two-sided shading: no culling, so winding never matters.
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let color = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("colour target"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: COLOR_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let msaa_view = (samples > 1).then(|| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some("multisampled colour target"),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: COLOR_FORMAT,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default())
+        });
+        let depth = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("depth target"),
+            size,
+            mip_level_count: 1,
+            sample_count: samples,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
+        let color_view = color.create_view(&Default::default());
+        let depth_view = depth.create_view(&Default::default());
+        let readback = Readback::new(&device, width, height);
+        let instance_capacity = 16;
+        let instances = Self::instance_buffer(&device, instance_capacity);
+        Ok(Self {
+            info,
+            device,
+            queue,
+            pipeline,
+            globals,
+            bind_group,
+            color,
+            color_view,
+            msaa_view,
+            samples,
+            depth_view,
+            readback,
+            instances,
+            instance_capacity,
+            meshes: Vec::new(),
+            width,
+            height,
+            gear_meshes: None,
+        })
+    }
+
+    fn instance_buffer(device: &wgpu::Device, capacity: u64) -> wgpu::Buffer {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instances"),
+            size: capacity * INSTANCE_SIZE,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// The adapter in use (name, backend, driver).
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    /// Samples per pixel in use (1 or one of [`MSAA_SAMPLES`]).
+    pub fn samples(&self) -> u32 {
+        self.samples
+    }
+
+    /// The target's size, pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Uploads `mesh` and returns its id for [`Instance::mesh_id`].
+    pub fn add_mesh(&mut self, mesh: &Mesh) -> Result<MeshId, RenderError> {
+        if !mesh.is_valid() {
+            return Err(RenderError::NonFinite(
+                "mesh vertex (or an index out of range)",
+            ));
+        }
+        let vertices = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("mesh vertices"),
+            size: (std::mem::size_of_val(mesh.vertices.as_slice()) as u64).max(4),
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue
+            .write_buffer(&vertices, 0, bytemuck::cast_slice(&mesh.vertices));
+        let indices = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("mesh indices"),
+            size: (std::mem::size_of_val(mesh.indices.as_slice()) as u64).max(4),
+            usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue
+            .write_buffer(&indices, 0, bytemuck::cast_slice(&mesh.indices));
+        self.meshes.push(GpuMesh {
+            vertices,
+            indices,
+            count: mesh.indices.len() as u32,
+        });
+        Ok(MeshId(self.meshes.len() - 1))
+    }
+
+    /// Renders `draw` as `camera` sees it (its intrinsics; no distortion) and reads the
+    /// frame back.
+    pub fn render(&mut self, camera: &Camera, draw: &DrawList) -> Result<RgbaImage, RenderError> {
+        if (camera.width_px, camera.height_px) != (self.width, self.height) {
+            return Err(RenderError::SizeMismatch {
+                camera_w: camera.width_px,
+                camera_h: camera.height_px,
+                target_w: self.width,
+                target_h: self.height,
+            });
+        }
+        camera.validate("camera")?;
+        let mut raw = Vec::with_capacity(draw.instances.len());
+        for inst in &draw.instances {
+            if inst.mesh_id.0 >= self.meshes.len() {
+                return Err(RenderError::UnknownMesh(inst.mesh_id.0));
+            }
+            if !inst
+                .model
+                .iter()
+                .flatten()
+                .chain(&inst.colour)
+                .all(|v| v.is_finite())
+            {
+                return Err(RenderError::NonFinite("instance transform or colour"));
+            }
+            let c = inst.colour;
+            raw.push(InstanceRaw {
+                model: inst.model,
+                colour: [c[0], c[1], c[2], 1.0],
+            });
+        }
+        let l = draw
+            .light
+            .to_light_cam
+            .try_normalize()
+            .ok_or(RenderError::NonFinite(
+                "light direction (zero or non-finite)",
+            ))?;
+        let globals = Globals {
+            proj: projection(camera, NEAR_MM, FAR_MM)
+                .as_mat4()
+                .to_cols_array_2d(),
+            to_light: [l.x as f32, l.y as f32, l.z as f32, 0.0],
+            shading: [
+                draw.light.ambient as f32,
+                draw.light.diffuse as f32,
+                0.0,
+                0.0,
+            ],
+        };
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+        if raw.len() as u64 > self.instance_capacity {
+            self.instance_capacity = (raw.len() as u64).next_power_of_two();
+            self.instances = Self::instance_buffer(&self.device, self.instance_capacity);
+        }
+        if !raw.is_empty() {
+            self.queue
+                .write_buffer(&self.instances, 0, bytemuck::cast_slice(&raw));
+        }
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        {
+            let bg = draw.background;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
+                    depth_slice: None,
+                    resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: f64::from(bg[0]),
+                            g: f64::from(bg[1]),
+                            b: f64::from(bg[2]),
+                            a: 1.0,
+                        }),
+                        // The resolved target is what is read back.
+                        store: if self.msaa_view.is_some() {
+                            wgpu::StoreOp::Discard
+                        } else {
+                            wgpu::StoreOp::Store
+                        },
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            for (k, inst) in draw.instances.iter().enumerate() {
+                let mesh = &self.meshes[inst.mesh_id.0];
+                let k = k as u64;
+                pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+                // One instance per draw, bound by offset: no reliance on base-instance
+                // support (absent from some GL drivers).
+                pass.set_vertex_buffer(
+                    1,
+                    self.instances
+                        .slice(k * INSTANCE_SIZE..(k + 1) * INSTANCE_SIZE),
+                );
+                pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..mesh.count, 0, 0..1);
+            }
+        }
+        self.readback.read(
+            &self.device,
+            &self.queue,
+            encoder,
+            &self.color,
+            READBACK_TIMEOUT,
+        )
+    }
+}

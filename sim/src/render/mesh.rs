@@ -1,0 +1,149 @@
+//! Meshes in the renderer's own simple form, built procedurally: a cylinder (a tire: axle
+//! along the local y), a cuboid (a platform's plate) and a quad (the ceiling).
+//! Units are mm; triangles are counter-clockwise seen from outside.
+
+use std::f64::consts::TAU;
+
+/// Vertices (position xyz then unit normal xyz, body frame, mm) and triangle indices.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Mesh {
+    /// `[x, y, z, nx, ny, nz]` per vertex.
+    pub vertices: Vec<[f32; 6]>,
+    /// Three indices per triangle.
+    pub indices: Vec<u32>,
+}
+
+impl Mesh {
+    fn push(&mut self, p: [f64; 3], n: [f64; 3]) -> u32 {
+        let k = self.vertices.len() as u32;
+        self.vertices.push([
+            p[0] as f32,
+            p[1] as f32,
+            p[2] as f32,
+            n[0] as f32,
+            n[1] as f32,
+            n[2] as f32,
+        ]);
+        k
+    }
+
+    /// A solid cylinder of `radius_mm` and `width_mm` along the local y axis, centred at
+    /// the origin, with `segments` facets around (the silhouette's polygon lies within
+    /// radius·(1 − cos(π/segments)) of the true circle).
+    pub fn cylinder(radius_mm: f64, width_mm: f64, segments: u32) -> Self {
+        let n = segments.max(3);
+        let half = 0.5 * width_mm;
+        let mut m = Mesh::default();
+        let dir = |i: u32| {
+            let (s, c) = (TAU * f64::from(i) / f64::from(n)).sin_cos();
+            (c, s)
+        };
+        // Side: a quad per facet, normals radial. The ring lies in the x-z plane.
+        let base = m.vertices.len() as u32;
+        for i in 0..n {
+            let (c, s) = dir(i);
+            let nr = [c, 0.0, s];
+            m.push([radius_mm * c, -half, radius_mm * s], nr);
+            m.push([radius_mm * c, half, radius_mm * s], nr);
+        }
+        for i in 0..n {
+            let j = (i + 1) % n;
+            let (a0, a1, b0, b1) = (
+                base + 2 * i,
+                base + 2 * i + 1,
+                base + 2 * j,
+                base + 2 * j + 1,
+            );
+            m.indices.extend_from_slice(&[a0, a1, b1, a0, b1, b0]);
+        }
+        // Caps.
+        for sign in [-1.0, 1.0] {
+            let y = sign * half;
+            let nrm = [0.0, sign, 0.0];
+            let centre = m.push([0.0, y, 0.0], nrm);
+            let ring = m.vertices.len() as u32;
+            for i in 0..n {
+                let (c, s) = dir(i);
+                m.push([radius_mm * c, y, radius_mm * s], nrm);
+            }
+            for i in 0..n {
+                let (a, b) = (ring + i, ring + (i + 1) % n);
+                if sign > 0.0 {
+                    m.indices.extend_from_slice(&[centre, b, a]);
+                } else {
+                    m.indices.extend_from_slice(&[centre, a, b]);
+                }
+            }
+        }
+        m
+    }
+
+    /// A cuboid of half-extents `half_mm` (x, y, z), centred at the origin.
+    pub fn cuboid(half_mm: [f64; 3]) -> Self {
+        let [hx, hy, hz] = half_mm;
+        let mut m = Mesh::default();
+        // For each face: its normal axis, sign, and the two in-plane axes (u × v = normal).
+        let faces: [(usize, f64, usize, usize); 6] = [
+            (0, 1.0, 1, 2),
+            (0, -1.0, 2, 1),
+            (1, 1.0, 2, 0),
+            (1, -1.0, 0, 2),
+            (2, 1.0, 0, 1),
+            (2, -1.0, 1, 0),
+        ];
+        let h = [hx, hy, hz];
+        for (axis, sign, u, v) in faces {
+            let mut nrm = [0.0; 3];
+            nrm[axis] = sign;
+            let k = m.vertices.len() as u32;
+            for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let mut p = [0.0; 3];
+                p[axis] = sign * h[axis];
+                p[u] = su * h[u];
+                p[v] = sv * h[v];
+                m.push(p, nrm);
+            }
+            m.indices
+                .extend_from_slice(&[k, k + 1, k + 2, k, k + 2, k + 3]);
+        }
+        m
+    }
+
+    /// A flat rectangle in the local x-y plane, normal +z, half-sizes `half_x_mm`,
+    /// `half_y_mm`.
+    pub fn quad(half_x_mm: f64, half_y_mm: f64) -> Self {
+        let mut m = Mesh::default();
+        let n = [0.0, 0.0, 1.0];
+        for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            m.push([sx * half_x_mm, sy * half_y_mm, 0.0], n);
+        }
+        m.indices.extend_from_slice(&[0, 1, 2, 0, 2, 3]);
+        m
+    }
+
+    /// True when every coordinate is finite and every index names a vertex.
+    pub fn is_valid(&self) -> bool {
+        let nv = self.vertices.len() as u32;
+        self.indices.len().is_multiple_of(3)
+            && self.indices.iter().all(|&i| i < nv)
+            && self.vertices.iter().flatten().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn meshes_are_closed_and_valid() {
+        for m in [
+            Mesh::cylinder(30.0, 20.0, 16),
+            Mesh::cuboid([1.0, 2.0, 3.0]),
+            Mesh::quad(5.0, 5.0),
+        ] {
+            assert!(m.is_valid());
+        }
+        let c = Mesh::cylinder(30.0, 20.0, 16);
+        assert_eq!(c.indices.len(), 3 * (2 * 16 + 2 * 16));
+    }
+}

@@ -1,0 +1,20 @@
+//! The wgpu offscreen renderer (`shared/DESIGN.md`, "Rendering"): one device and pipeline
+//! for every frame, meshes of the scene's bodies in the camera frame, the navigation
+//! camera's pinhole projection (paper III-A1), ambient plus one directional light, and a
+//! single readback helper that returns an [`image::RgbaImage`].
+//!
+//! With no GPU, wgpu finds Mesa's llvmpipe through EGL (the GL backend) or lavapipe
+//! through Vulkan; `WGPU_BACKEND=gl|vulkan` and `WGPU_ADAPTER_NAME` pick one.
+
+pub mod camera;
+pub mod device;
+pub mod error;
+pub mod gear;
+pub mod mesh;
+pub mod readback;
+
+pub use camera::{projection, tire_model, view_model};
+pub use device::{DrawList, Instance, Light, MeshId, Renderer};
+pub use error::RenderError;
+pub use gear::GearStyle;
+pub use mesh::Mesh;
