@@ -37,17 +37,23 @@ fn right(cam: &Camera, gear: &GearGeometry, cfg: &PoseConfig, truth: &GearPose) 
     }
 }
 
+/// The rest pose with one angle (0 roll, 1 pitch, 2 yaw) set to `deg`.
+fn swept(axis: usize, deg: f64) -> GearPose {
+    let mut p = GearPose {
+        position_mm: REST,
+        ..GearPose::default()
+    };
+    match axis {
+        0 => p.roll_deg = deg,
+        1 => p.pitch_deg = deg,
+        _ => p.yaw_deg = deg,
+    }
+    p
+}
+
 fn sweep(cam: &Camera, gear: &GearGeometry, cfg: &PoseConfig, axis: usize) -> serde_json::Value {
     let at = |deg: f64| {
-        let mut p = GearPose {
-            position_mm: REST,
-            ..GearPose::default()
-        };
-        match axis {
-            0 => p.roll_deg = deg,
-            1 => p.pitch_deg = deg,
-            _ => p.yaw_deg = deg,
-        }
+        let p = swept(axis, deg);
         right(cam, gear, cfg, &p)
     };
     let step = 0.1;
@@ -75,15 +81,7 @@ fn sweep(cam: &Camera, gear: &GearGeometry, cfg: &PoseConfig, axis: usize) -> se
     let mut curve = Vec::new();
     let mut deg = -85.0;
     while deg <= 85.0 + 1e-9 {
-        let mut p = GearPose {
-            position_mm: REST,
-            ..GearPose::default()
-        };
-        match axis {
-            0 => p.roll_deg = deg,
-            1 => p.pitch_deg = deg,
-            _ => p.yaw_deg = deg,
-        }
+        let p = swept(axis, deg);
         if let Ok(kp) = refine::projected_keypoints(cam, gear, &p) {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + axis as u64);
             let noise = Normal::new(0.0, 0.5).expect("sigma");
