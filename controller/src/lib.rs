@@ -5,11 +5,13 @@
 //! - [`gear`]: the landing gear's triangle and the pose of its frame O2;
 //! - [`vision`]: frame → tire blobs → keypoints A, B, C (paper III-B);
 //! - [`pose`]: keypoints → P3P candidates → selected pose (paper III-A1, eq. 1-2);
-//! - [`locate`]: the whole chain, frame to pose, as one call.
+//! - [`locate`]: the whole chain, frame to pose, as one call;
+//! - [`guidance`]: chase plan (eq. 4), pose prediction (eq. 5-8), Z speed (eq. 9-10).
 
 pub mod camera;
 pub mod error;
 pub mod gear;
+pub mod guidance;
 pub mod pose;
 
 pub use error::{Error, Result};

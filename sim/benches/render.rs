@@ -45,8 +45,64 @@ fn render(c: &mut Criterion) {
     g.bench_function("gear_readback_1280x1024", |b| {
         b.iter(|| black_box(r.render_gear(&cam, &gear, black_box(&pose))).is_ok())
     });
+    // Without anti-aliasing: what MSAA costs.
+    let mut r1 = match Renderer::with_max_samples(cam.width_px, cam.height_px, 1) {
+        Ok(r) => r,
+        Err(e) => panic!("{e}"),
+    };
+    g.bench_function("clear_readback_1280x1024_noaa", |b| {
+        b.iter(|| black_box(r1.render(&cam, &empty)).is_ok())
+    });
+    g.bench_function("gear_readback_1280x1024_noaa", |b| {
+        b.iter(|| black_box(r1.render_gear(&cam, &gear, black_box(&pose))).is_ok())
+    });
     g.finish();
 }
 
-criterion_group!(benches, render);
+/// The testbed: one camera frame of the whole testbed (every collider, the rods) through
+/// `FrameSource` (effects off), a label pass, and placing the testbed for a dataset frame.
+fn testbed(c: &mut Criterion) {
+    let scene = match sim::Scene::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenes/z-motion.json"
+    ))) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let tb = match sim::world::testbed::Testbed::new(&scene) {
+        Ok(t) => t,
+        Err(e) => panic!("{e}"),
+    };
+    let mut source = match sim::frames::FrameSource::new(&scene, sim::frames::ViewKind::Camera) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let view = sim::render::View::camera(&scene.camera);
+    let mut g = c.benchmark_group("testbed");
+    g.sample_size(20);
+    g.bench_function("camera_frame_1280x1024", |b| {
+        b.iter(|| black_box(source.frame(&tb, 1)).is_ok())
+    });
+    g.bench_function("label_pass_1280x1024", |b| {
+        b.iter(|| black_box(source.label_pass(&tb, &view, true)).is_ok())
+    });
+    let rest = scene
+        .target
+        .as_ref()
+        .map(|t| t.rest_pose())
+        .unwrap_or_default();
+    g.bench_function("place_testbed", |b| {
+        b.iter(|| {
+            black_box(sim::world::testbed::Testbed::new_posed(
+                &scene,
+                Some(black_box(&rest)),
+                None,
+            ))
+            .is_ok()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, render, testbed);
 criterion_main!(benches);

@@ -3,6 +3,8 @@
 //! it depends on `controller`, never the reverse.
 
 pub mod check;
+pub mod dataset;
+pub mod frames;
 pub mod motion;
 pub mod plot;
 pub mod render;

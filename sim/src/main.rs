@@ -64,6 +64,59 @@ enum Command {
         #[arg(long, default_value = "step-response.png")]
         out: PathBuf,
     },
+    /// Render the scene's testbed at time t (the target flown along its motion by the
+    /// physics, the chaser at its start) through the navigation camera, or a third-person
+    /// overview, to a PNG.
+    Render {
+        /// The scene file.
+        scene: PathBuf,
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 0.0)]
+        t: f64,
+        /// Output PNG.
+        #[arg(long, default_value = "frame.png")]
+        out: PathBuf,
+        /// Which view.
+        #[arg(long, value_enum, default_value = "camera")]
+        view: ViewArg,
+        /// MSAA samples per pixel (overrides the scene's `render.samples`).
+        #[arg(long)]
+        samples: Option<u32>,
+    },
+    /// Write a synthetic camera dataset: frames of the testbed at random target poses
+    /// within the scene's motion ranges, labelled in BOP's scenewise layout (cam_K,
+    /// cam_R_m2c, cam_t_m2c, boxes, visible fractions) and COCO keypoints (A, B, C and the
+    /// four tire centres with visibility).
+    Dataset {
+        /// The scene file.
+        scene: PathBuf,
+        /// Number of frames.
+        #[arg(long)]
+        frames: u32,
+        /// Master seed (the same seed gives identical files).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Randomize the light per frame.
+        #[arg(long)]
+        randomize_lighting: bool,
+        /// Add a random pixel noise σ (0..4 grey levels) per frame.
+        #[arg(long)]
+        randomize_noise: bool,
+        /// Fraction of frames with the chaser raised (level), hiding part of the tires.
+        #[arg(long, default_value_t = 0.0)]
+        occluded_fraction: f64,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum ViewArg {
+    /// The navigation camera (what the controller sees).
+    Camera,
+    /// A third-person view of the whole testbed.
+    Overview,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -99,7 +152,91 @@ fn run(cli: Cli) -> Result<()> {
             json,
             out,
         } => step_response(&scene, axis, step_mm, json, &out),
+        Command::Render {
+            scene,
+            t,
+            out,
+            view,
+            samples,
+        } => render(&scene, t, &out, view, samples),
+        Command::Dataset {
+            scene,
+            frames,
+            seed,
+            out,
+            randomize_lighting,
+            randomize_noise,
+            occluded_fraction,
+        } => {
+            use std::io::IsTerminal;
+            let s = Scene::load(&scene)?;
+            let opts = sim::dataset::DatasetOptions {
+                frames,
+                seed,
+                out: out.clone(),
+                randomize_lighting,
+                randomize_noise,
+                occluded_fraction,
+                progress: std::io::stderr().is_terminal(),
+            };
+            let summary = sim::dataset::generate(&s, &opts)
+                .with_context(|| format!("dataset of {}", scene.display()))?;
+            eprintln!(
+                "docksim: wrote {} frames to {} in {:.2} s: {:.1} frames/s (PNG writes included), median {:.1} ms to place, render and label a frame on {}",
+                summary.frames,
+                out.display(),
+                summary.wall_s,
+                summary.frames_per_s,
+                summary.median_frame_ms,
+                summary.adapter
+            );
+            Ok(())
+        }
     }
+}
+
+fn render(
+    scene_path: &Path,
+    t_s: f64,
+    out: &Path,
+    view: ViewArg,
+    samples: Option<u32>,
+) -> Result<()> {
+    use sim::frames::{FrameSource, ViewKind, testbed_at};
+    let mut scene = Scene::load(scene_path)?;
+    sim::check::check(&scene).with_context(|| scene_path.display().to_string())?;
+    if let Some(n) = samples {
+        if !(1..=16).contains(&n) {
+            bail!("--samples {n}: must be within 1..=16");
+        }
+        scene.render.samples = n;
+    }
+    let started = Instant::now();
+    let tb = testbed_at(&scene, t_s).with_context(|| scene_path.display().to_string())?;
+    let physics_s = started.elapsed().as_secs_f64();
+    let kind = match view {
+        ViewArg::Camera => ViewKind::Camera,
+        ViewArg::Overview => ViewKind::Overview,
+    };
+    let mut source = FrameSource::new(&scene, kind)?;
+    let seed = scene.episode.map_or(0, |e| e.seed);
+    let t0 = Instant::now();
+    let img = source.frame(&tb, seed)?;
+    let render_s = t0.elapsed().as_secs_f64();
+    sim::dataset::write_png_atomic(out, &img)?;
+    let info = source.renderer().adapter_info();
+    eprintln!(
+        "docksim: wrote {} ({}×{}, t = {t_s} s; physics {:.2} s, render {:.1} ms on {} ({:?}), {} samples)",
+        out.display(),
+        img.width(),
+        img.height(),
+        physics_s,
+        render_s * 1e3,
+        info.name,
+        info.backend,
+        source.renderer().samples()
+    );
+    Ok(())
 }
 
 /// The paper's figures (II-B) and the tolerance the issue accepts (±20 %).

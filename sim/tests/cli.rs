@@ -297,3 +297,72 @@ fn step_response_reproduces_the_papers_figures_and_plots() {
         "physics.motor_gains",
     );
 }
+
+#[test]
+fn render_writes_camera_and_overview_frames() {
+    let dir = tempfile::tempdir().expect("tmp");
+    for view in ["camera", "overview"] {
+        let out = dir.path().join(format!("{view}.png"));
+        let o = docksim(&[
+            "render",
+            "scenes/z-motion.json",
+            "--t",
+            "0.5",
+            "--view",
+            view,
+            "--out",
+            &out.display().to_string(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains("render") && err.contains("ms"), "{err}");
+        let img = image::open(&out).expect("a PNG").into_rgb8();
+        assert_eq!(img.dimensions(), (1280, 1024));
+    }
+}
+
+#[test]
+fn render_and_dataset_refuse_bad_input_clearly() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let away = edited(d, "away.json", |v| {
+        v["camera"]["elevation_deg"] = (-60.0).into()
+    });
+    let zero = edited(d, "zero.json", |v| v["camera"]["width_px"] = 0.into());
+    let absurd = edited(d, "absurd.json", |v| v["camera"]["fx_px"] = (-5.0).into());
+    let out = d.join("f.png").display().to_string();
+    fails_with(&["render", &away, "--out", &out], "camera");
+    fails_with(&["render", &zero, "--out", &out], "camera.width_px");
+    fails_with(&["render", &absurd, "--out", &out], "camera.fx_px");
+    fails_with(
+        &["render", "scenes/z-motion.json", "--t=-1", "--out", &out],
+        "--t -1",
+    );
+    let blocker = d.join("file");
+    std::fs::write(&blocker, b"x").expect("write");
+    let inside = blocker.join("ds").display().to_string();
+    fails_with(
+        &[
+            "dataset",
+            "scenes/z-motion.json",
+            "--frames",
+            "2",
+            "--out",
+            &inside,
+        ],
+        "cannot create",
+    );
+    let ds = d.join("ds").display().to_string();
+    fails_with(&["dataset", &away, "--frames", "2", "--out", &ds], "camera");
+    fails_with(
+        &[
+            "dataset",
+            "scenes/z-motion.json",
+            "--frames",
+            "0",
+            "--out",
+            &ds,
+        ],
+        "--frames",
+    );
+}

@@ -111,6 +111,7 @@ pub struct Renderer {
     width: u32,
     height: u32,
     pub(super) gear_meshes: Option<super::gear::GearMeshes>,
+    pub(super) unit_meshes: super::testbed::UnitMeshCache,
 }
 
 fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
@@ -142,6 +143,23 @@ async fn pick_adapter(
             .into_iter()
             .find(|a| a.get_info().name.to_lowercase().contains(&lower))
             .ok_or(RenderError::AdapterNotNamed { wanted, found });
+    }
+    // With no GPU, prefer Mesa's llvmpipe on GL to lavapipe on Vulkan when both are
+    // installed and the user named no backend: measured here, a testbed frame takes
+    // 10.3 ms on GL and 13.4 ms on Vulkan (`cargo bench -p sim --bench render`).
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        let adapters = instance.enumerate_adapters(backends).await;
+        let cpu_only = !adapters.is_empty()
+            && adapters
+                .iter()
+                .all(|a| a.get_info().device_type == wgpu::DeviceType::Cpu);
+        if cpu_only
+            && let Some(gl) = adapters
+                .into_iter()
+                .find(|a| a.get_info().backend == wgpu::Backend::Gl)
+        {
+            return Ok(gl);
+        }
     }
     instance
         .request_adapter(&wgpu::RequestAdapterOptions {
@@ -298,8 +316,12 @@ impl Renderer {
             },
             primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::TriangleList,
-                // Closed meshes and two-sided shading: no culling, so winding never matters.
-                cull_mode: None,
+                // Closed meshes, counter-clockwise seen from outside: front faces are
+                // counter-clockwise as WebGPU counts them (the projection's y flip and the
+                // framebuffer's cancel). Back faces are culled: half the fragments of a
+                // software rasterizer. Tests compare against the unculled model.
+                front_face: wgpu::FrontFace::Ccw,
+                cull_mode: Some(wgpu::Face::Back),
                 ..Default::default()
             },
             depth_stencil: Some(wgpu::DepthStencilState {
@@ -389,6 +411,7 @@ impl Renderer {
             width,
             height,
             gear_meshes: None,
+            unit_meshes: Default::default(),
         })
     }
 

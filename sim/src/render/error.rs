@@ -63,6 +63,14 @@ pub enum RenderError {
     /// A draw list named a mesh the renderer does not hold.
     #[error("mesh {0} is not registered with this renderer")]
     UnknownMesh(usize),
+    /// A camera-effect value out of range.
+    #[error("invalid `{field}`: {reason}")]
+    BadEffect {
+        /// The field's path.
+        field: String,
+        /// Why.
+        reason: String,
+    },
     /// A non-finite number in a pose, transform or mesh.
     #[error("non-finite {0}")]
     NonFinite(&'static str),

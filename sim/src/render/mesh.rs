@@ -110,14 +110,16 @@ impl Mesh {
     }
 
     /// A flat rectangle in the local x-y plane, normal +z, half-sizes `half_x_mm`,
-    /// `half_y_mm`.
+    /// `half_y_mm`, two-sided (triangles of both windings).
     pub fn quad(half_x_mm: f64, half_y_mm: f64) -> Self {
         let mut m = Mesh::default();
         let n = [0.0, 0.0, 1.0];
         for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
             m.push([sx * half_x_mm, sy * half_y_mm, 0.0], n);
         }
-        m.indices.extend_from_slice(&[0, 1, 2, 0, 2, 3]);
+        // Both windings: a quad is seen from either side (back faces are culled).
+        m.indices
+            .extend_from_slice(&[0, 1, 2, 0, 2, 3, 0, 2, 1, 0, 3, 2]);
         m
     }
 

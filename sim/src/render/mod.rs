@@ -8,13 +8,17 @@
 
 pub mod camera;
 pub mod device;
+pub mod effects;
 pub mod error;
 pub mod gear;
 pub mod mesh;
 pub mod readback;
+pub mod testbed;
 
 pub use camera::{projection, tire_model, view_model};
 pub use device::{DrawList, Instance, Light, MeshId, Renderer};
+pub use effects::{CameraEffects, EffectsProcessor};
 pub use error::RenderError;
 pub use gear::GearStyle;
 pub use mesh::Mesh;
+pub use testbed::{TestbedStyle, View};

@@ -24,31 +24,31 @@ struct VertexIn {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) pos_cam: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) colour: vec3<f32>,
+    // Lit colour: lighting per vertex (Gouraud). Every mesh here is flat-faced or a
+    // cylinder with radial normals, so per-vertex lighting is exact on flat faces and
+    // smooth on the round ones, and the fragment stage only writes the colour: a
+    // software rasterizer's cost is per fragment.
+    @location(0) colour: vec3<f32>,
 };
 
 @vertex
 fn vs_main(v: VertexIn) -> VertexOut {
     let m = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
     let p = m * vec4<f32>(v.position, 1.0);
+    var n = normalize((m * vec4<f32>(v.normal, 0.0)).xyz);
+    // Two-sided: light the side that faces the camera (at the origin).
+    if dot(n, -p.xyz) < 0.0 {
+        n = -n;
+    }
+    let lambert = max(dot(n, g.to_light.xyz), 0.0);
+    let shade = g.shading.x + g.shading.y * lambert;
     var out: VertexOut;
     out.clip = g.proj * p;
-    out.pos_cam = p.xyz;
-    out.normal = (m * vec4<f32>(v.normal, 0.0)).xyz;
-    out.colour = v.colour.rgb;
+    out.colour = clamp(v.colour.rgb * shade, vec3<f32>(0.0), vec3<f32>(1.0));
     return out;
 }
 
 @fragment
 fn fs_main(f: VertexOut) -> @location(0) vec4<f32> {
-    var n = normalize(f.normal);
-    // Two-sided: light the side that faces the camera (at the origin).
-    if dot(n, -f.pos_cam) < 0.0 {
-        n = -n;
-    }
-    let lambert = max(dot(n, g.to_light.xyz), 0.0);
-    let shade = g.shading.x + g.shading.y * lambert;
-    return vec4<f32>(clamp(f.colour * shade, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+    return vec4<f32>(f.colour, 1.0);
 }

@@ -48,6 +48,9 @@ pub enum ColliderRole {
     Cradle(usize),
     /// The capture-zone sensor of cradle `k`.
     Zone(usize),
+    /// The docking mechanism's frame under the cradles (paper Fig. 8: height H_C, its
+    /// foremost point a_c from O3 at β0 to its bottom plane).
+    Mechanism,
     /// A collider of the chaser platform (plates, legs).
     ChaserPlatform,
 }

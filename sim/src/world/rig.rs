@@ -919,6 +919,18 @@ impl StewartRig {
         })
     }
 
+    /// Each leg's two joint centres in the world frame, mm: the base joint (the
+    /// cylinder's origin) and the top joint (the piston's origin, or the top plate's
+    /// anchor with [`LegModel::OneBody`]). A renderer draws the piston rod between them.
+    pub fn leg_joints_world_mm(&self, bodies: &RigidBodySet) -> [(DVec3, DVec3); 6] {
+        std::array::from_fn(|leg| {
+            (
+                to_mm(bodies[self.cylinders[leg]].translation()),
+                to_mm(self.top_joint_m(bodies, leg)),
+            )
+        })
+    }
+
     /// The top plate's actual pose (ground truth, for logs and tests), from the top
     /// body's position, in the platform's base frame ([`PlatformPose`] semantics).
     pub fn top_pose(&self, bodies: &RigidBodySet) -> PlatformPose {

@@ -51,7 +51,7 @@ use rapier3d::prelude::{
 
 use super::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
 use super::rig::{MM_PER_M, PhysicsTiming, RigConfig, RigMount, StewartRig};
-use super::stewart::{LegCommand, StewartError};
+use super::stewart::{LegCommand, PlatformPose, StewartError};
 use crate::check::{
     chaser_base_to_nav, chaser_home_o3, chaser_platform_pose, target_base, target_platform_pose,
 };
@@ -184,6 +184,19 @@ impl Testbed {
     /// sections: the target at the gear's rest pose, the chaser at home. Errors name a
     /// missing section or the platform that could not be built.
     pub fn new(scene: &Scene) -> Result<Self, TestbedError> {
+        Self::new_posed(scene, None, None)
+    }
+
+    /// As [`Self::new`] with the gear at `gear` (O2 in O1) instead of its rest pose and
+    /// the gripper's O3 at `chaser.0` (O1, mm) turned by `chaser.1` (O1) from its home
+    /// attitude instead of home; each platform's motors hold it there. Used to place the
+    /// testbed directly (datasets, stills) without flying it there. Errors as
+    /// [`Self::new`], and name the platform whose pose is out of its stroke.
+    pub fn new_posed(
+        scene: &Scene,
+        gear: Option<&GearPose>,
+        chaser: Option<(DVec3, DMat3)>,
+    ) -> Result<Self, TestbedError> {
         let target_cfg = scene
             .target
             .clone()
@@ -220,12 +233,18 @@ impl Testbed {
             translation_mm: nav_to_world_mm(DVec3::from_array(chaser_cfg.base_position_mm)),
             rotation: (w * DQuat::from_mat3(&chaser_base_to_nav())).normalize(),
         };
-        let rest = target_cfg.rest_pose();
+        let gear_pose = gear.copied().unwrap_or_else(|| target_cfg.rest_pose());
+        if !gear_pose.is_finite() {
+            return Err(TestbedError::Invalid {
+                field: "gear pose".into(),
+                reason: "not finite".into(),
+            });
+        }
         let target = StewartRig::new_at(
             &target_cfg.platform,
             &config(TARGET_GROUP),
             &target_mount,
-            &target_platform_pose(&target_cfg, &rest),
+            &target_platform_pose(&target_cfg, &gear_pose),
             &mut world.bodies,
             &mut world.colliders,
             &mut world.impulse_joints,
@@ -234,10 +253,23 @@ impl Testbed {
             platform: "target",
             source,
         })?;
-        let chaser = StewartRig::new(
+        let chaser_pose = match chaser {
+            Some((o3, r)) if o3.is_finite() && r.is_finite() => {
+                chaser_platform_pose(&chaser_cfg, o3, r)
+            }
+            Some(_) => {
+                return Err(TestbedError::Invalid {
+                    field: "chaser pose".into(),
+                    reason: "not finite".into(),
+                });
+            }
+            None => PlatformPose::HOME,
+        };
+        let chaser = StewartRig::new_at(
             &chaser_cfg.platform,
             &config(CHASER_GROUP),
             &chaser_mount,
+            &chaser_pose,
             &mut world.bodies,
             &mut world.colliders,
             &mut world.impulse_joints,
@@ -383,6 +415,49 @@ impl Testbed {
             );
         }
 
+        // The mechanism's frame (Fig. 8) under the cradles: its bottom plane through the
+        // foremost point, a_c from O3 at β0 below it toward the camera; H_C tall but its
+        // top kept 2 mm under the cradles' so a seated tire rests on its cradles only.
+        let m = &chaser_cfg.mechanism;
+        let beta0 = m.beta0_deg.to_radians();
+        let foremost_x = -m.a_c_mm * beta0.cos();
+        let below_o3 = m.a_c_mm * beta0.sin();
+        let bottom = (g.height_mm - below_o3).max(plate_top_mm);
+        let top = (bottom + m.h_c_mm).min(cradle_top - 2.0);
+        if top > bottom {
+            let rear_x = zone_centres_top_mm
+                .iter()
+                .map(|c| c.x)
+                .fold(f64::MIN, f64::max)
+                + 25.0;
+            let half_y = gear.rear_track_mm / 2.0 + gear.tire_width_mm / 2.0 + 5.0;
+            let half = DVec3::new((rear_x - foremost_x) / 2.0, half_y, (top - bottom) / 2.0);
+            let c = ColliderBuilder::cuboid(
+                (half.x / MM_PER_M) as f32,
+                (half.y / MM_PER_M) as f32,
+                (half.z / MM_PER_M) as f32,
+            )
+            .translation(to_m(DVec3::new(
+                (rear_x + foremost_x) / 2.0,
+                0.0,
+                (top + bottom) / 2.0,
+            )))
+            .density(0.0)
+            .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
+            .active_events(events)
+            .build();
+            let h = world
+                .colliders
+                .insert_with_parent(c, chaser.top(), &mut world.bodies);
+            names.insert(
+                h,
+                ColliderInfo {
+                    name: "chaser.gripper.mechanism".into(),
+                    role: ColliderRole::Mechanism,
+                },
+            );
+        }
+
         Ok(Self {
             world,
             target,
@@ -507,6 +582,16 @@ impl Testbed {
         let o3 = p + q * (DVec3::Z * self.chaser_cfg.gripper.height_mm);
         let r = DMat3::from_quat(q) * DMat3::from_rotation_x(std::f64::consts::PI);
         (o3, r)
+    }
+
+    /// The scene's target section this testbed was built from.
+    pub fn target_config(&self) -> &TargetConfig {
+        &self.target_cfg
+    }
+
+    /// The scene's chaser section this testbed was built from.
+    pub fn chaser_config(&self) -> &ChaserConfig {
+        &self.chaser_cfg
     }
 
     /// O3 at the chaser's home pose (O1, mm).
@@ -845,8 +930,15 @@ mod tests {
             .filter(|e| e.kind == ContactKind::UndesiredCollision)
             .collect();
         assert!(!hits.is_empty(), "{events:?}");
-        assert!(hits.iter().all(|e| e.bodies.0.starts_with("target.tire.")
-            && e.bodies.1.starts_with("chaser.gripper.cradle_")));
+        // The cradles (and the mechanism's frame under them) hit the tires.
+        assert!(
+            hits.iter().all(|e| e.bodies.0.starts_with("target.tire.")
+                && e.bodies.1.starts_with("chaser.gripper."))
+        );
+        assert!(
+            hits.iter()
+                .any(|e| e.bodies.1.starts_with("chaser.gripper.cradle_"))
+        );
         assert!(
             hits.iter()
                 .any(|e| e.relative_speed_mm_s > 1.0 && e.force_n > 0.0),

@@ -1,0 +1,158 @@
+//! Camera frames of a scene's testbed: the wgpu renderer (`render`) drawing the Rapier
+//! world's colliders from the navigation camera (or the overview), then the scene's
+//! camera effects (`noise` section). One [`FrameSource`] holds one device, pipeline and
+//! lens map for every frame of a run.
+
+use controller::camera::Camera;
+use image::RgbaImage;
+
+use crate::render::{CameraEffects, EffectsProcessor, RenderError, Renderer, TestbedStyle, View};
+use crate::scene::Scene;
+use crate::world::testbed::{Testbed, TestbedError};
+
+/// Which picture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ViewKind {
+    /// The navigation camera: what the controller sees (effects applied).
+    #[default]
+    Camera,
+    /// A third-person view of the whole testbed, for people (no camera effects).
+    Overview,
+}
+
+/// Renders a scene's frames.
+#[derive(Debug)]
+pub struct FrameSource {
+    renderer: Renderer,
+    processor: EffectsProcessor,
+    camera: Camera,
+    effects: CameraEffects,
+    style: TestbedStyle,
+    view: View,
+    kind: ViewKind,
+}
+
+impl FrameSource {
+    /// A source of `kind` frames for `scene` (its camera, `render.samples`, `noise`).
+    pub fn new(scene: &Scene, kind: ViewKind) -> Result<Self, RenderError> {
+        let camera = scene.camera;
+        camera.validate("camera")?;
+        let renderer =
+            Renderer::with_max_samples(camera.width_px, camera.height_px, scene.render.samples)?;
+        let view = match kind {
+            ViewKind::Camera => View::camera(&camera),
+            ViewKind::Overview => {
+                let look = scene
+                    .target
+                    .as_ref()
+                    .map_or(glam::DVec3::new(400.0, 0.0, 0.0), |t| {
+                        t.rest_pose().position_mm
+                    });
+                View::overview(&camera, look)
+            }
+        };
+        Ok(Self {
+            renderer,
+            processor: EffectsProcessor::new(),
+            camera,
+            effects: scene.noise,
+            style: TestbedStyle::default(),
+            view,
+            kind,
+        })
+    }
+
+    /// The renderer (adapter, samples).
+    pub fn renderer(&self) -> &Renderer {
+        &self.renderer
+    }
+
+    /// Replaces the style (lighting, albedos), e.g. for randomized datasets.
+    pub fn set_style(&mut self, style: TestbedStyle) {
+        self.style = style;
+    }
+
+    /// The style in use.
+    pub fn style(&self) -> &TestbedStyle {
+        &self.style
+    }
+
+    /// Replaces the camera effects.
+    pub fn set_effects(&mut self, effects: CameraEffects) {
+        self.effects = effects;
+    }
+
+    /// The frame of `testbed` now; `seed` drives the pixel noise. With motion blur on, the
+    /// sub-frames go back along each body's current velocity over the exposure.
+    pub fn frame(&mut self, testbed: &Testbed, seed: u64) -> Result<RgbaImage, RenderError> {
+        let offsets = match self.kind {
+            ViewKind::Camera => self.effects.subframe_offsets_s(),
+            ViewKind::Overview => vec![0.0],
+        };
+        let mut subframes = Vec::with_capacity(offsets.len());
+        for dt in offsets {
+            let draw = self
+                .renderer
+                .testbed_draw_list(testbed, &self.view, &self.style, dt)?;
+            subframes.push(self.renderer.render(&self.view.intrinsics, &draw)?);
+        }
+        match self.kind {
+            ViewKind::Camera => self
+                .processor
+                .apply(&subframes, &self.camera, &self.effects, seed),
+            ViewKind::Overview => Ok(subframes.swap_remove(0)),
+        }
+    }
+}
+
+impl FrameSource {
+    /// A label pass of `testbed` seen from `view` (see
+    /// [`Renderer::testbed_id_draw_list`]), through the camera's lens distortion with
+    /// nearest-pixel sampling so that labels stay exact, and no other effect.
+    pub fn label_pass(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        occluders: bool,
+    ) -> Result<RgbaImage, RenderError> {
+        let draw = self
+            .renderer
+            .testbed_id_draw_list(testbed, view, occluders)?;
+        let img = self.renderer.render(&view.intrinsics, &draw)?;
+        self.processor.distort_labels(&img, &self.camera)
+    }
+}
+
+/// Why a still could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum StillError {
+    /// The testbed could not be built or driven.
+    #[error(transparent)]
+    Testbed(#[from] TestbedError),
+    /// The requested time is not usable.
+    #[error("--t {0}: must be finite, ≥ 0 and within the episode (or 3600 s)")]
+    BadTime(f64),
+}
+
+/// The testbed at time `t_s` of the scene: the target flown along its motion profile
+/// (seeded by `episode.seed`) by its articulated platform, the chaser holding its start
+/// pose; the physics stepped at the scene's step from rest.
+pub fn testbed_at(scene: &Scene, t_s: f64) -> Result<Testbed, StillError> {
+    let limit = scene
+        .episode
+        .map_or(3600.0, |e| e.duration_s.max(t_s.min(3600.0)));
+    if !t_s.is_finite() || t_s < 0.0 || t_s > limit {
+        return Err(StillError::BadTime(t_s));
+    }
+    let mut tb = Testbed::new(scene)?;
+    let target = tb.target_config().clone();
+    let motion = target.motion.realize(scene.episode.map_or(0, |e| e.seed));
+    let rest = target.rest_pose();
+    let n = (t_s / tb.timing().dt_s).round() as u64;
+    for _ in 0..n {
+        let t = tb.time_s();
+        tb.command_target_moving(&motion.pose_at(&rest, t), motion.rates(t))?;
+        tb.step();
+    }
+    Ok(tb)
+}

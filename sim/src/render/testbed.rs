@@ -1,0 +1,431 @@
+//! The whole testbed drawn from the Rapier world's colliders (`shared/DESIGN.md`,
+//! "Rendering"): every solid collider of both platforms (plates, leg cylinders), the
+//! piston rods between the leg joints, the four tires, the gripper's cradles and its
+//! mechanism frame, each at the pose its body has in the world. The chaser's own body
+//! therefore really hides the tires from the camera when it stands in the sight line.
+//!
+//! Two views: [`View::camera`], the navigation camera at O1 with the scene's intrinsics
+//! (what the controller sees), and [`View::overview`], a third-person view of the whole
+//! testbed for people. Sensors and the keypoint marker balls are not drawn.
+
+use std::collections::HashMap;
+
+use controller::camera::Camera;
+use glam::{DMat3, DMat4, DQuat, DVec3, Quat, Vec3};
+use image::RgbaImage;
+use rapier3d::prelude::RigidBodyHandle;
+
+use super::camera::to_f32_cols;
+use super::device::{DrawList, Instance, Light, MeshId, Renderer};
+use super::error::RenderError;
+use super::gear::TIRE_SEGMENTS;
+use super::mesh::Mesh;
+use crate::world::contacts::ColliderRole;
+use crate::world::testbed::{Testbed, world_to_nav_mm};
+
+/// Facets around a platform cylinder or rod (not measured by the vision).
+const PART_SEGMENTS: u32 = 32;
+
+/// Where the picture is taken from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// Intrinsics and image size (the mount, `elevation_deg`, is ignored: see below).
+    pub intrinsics: Camera,
+    /// Rotation O1 → view camera frame (OpenCV axes).
+    pub nav_to_cam: DMat3,
+    /// The eye in O1, mm.
+    pub eye_nav_mm: DVec3,
+    /// Draw the ceiling plane (the camera view uses the background colour instead: the
+    /// ceiling is flat and evenly lit, so it is the same image at a fraction of the cost).
+    pub ceiling: bool,
+    /// Draw the floor plane and a marker for the navigation camera.
+    pub floor: bool,
+    /// The navigation camera's frame → O1, for its marker in the overview.
+    pub marker_cam_to_nav: DMat3,
+}
+
+impl View {
+    /// The navigation camera: at O1, at elevation λ, the scene's intrinsics.
+    pub fn camera(camera: &Camera) -> Self {
+        Self {
+            intrinsics: *camera,
+            nav_to_cam: camera.nav_to_cam(),
+            eye_nav_mm: DVec3::ZERO,
+            ceiling: false,
+            floor: false,
+            marker_cam_to_nav: camera.cam_to_nav(),
+        }
+    }
+
+    /// A third-person view of the testbed, beside it (−Y1 side) and a little above the
+    /// camera, looking at `look_at_nav_mm` (O1), with `camera`'s image size and a focal
+    /// length that fits about 2.4 m across the image width.
+    pub fn overview(camera: &Camera, look_at_nav_mm: DVec3) -> Self {
+        let eye = look_at_nav_mm + DVec3::new(-700.0, -2300.0, -350.0);
+        let forward = (look_at_nav_mm - eye).normalize();
+        // Image "down" is +Z1 (Z1 points down), kept perpendicular to the optical axis.
+        let down = (DVec3::Z - forward * forward.dot(DVec3::Z)).normalize();
+        let right = down.cross(forward);
+        // Rows of nav→cam are the camera axes (x right, y down, z forward) in O1.
+        let nav_to_cam = DMat3::from_cols(right, down, forward).transpose();
+        let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
+        let f = w * 2300.0 / 2400.0;
+        let intrinsics = Camera {
+            fx_px: f,
+            fy_px: f,
+            cx_px: w / 2.0,
+            cy_px: h / 2.0,
+            distortion: Default::default(),
+            ..*camera
+        };
+        Self {
+            intrinsics,
+            nav_to_cam,
+            eye_nav_mm: eye,
+            ceiling: true,
+            floor: true,
+            marker_cam_to_nav: camera.cam_to_nav(),
+        }
+    }
+
+    /// Model → view camera frame for a body with rotation `rot_nav` (body → O1), origin
+    /// `origin_nav` (O1, mm) and scale `scale` along its own axes.
+    fn model(&self, rot_nav: DMat3, origin_nav: DVec3, scale: DVec3) -> DMat4 {
+        let r = self.nav_to_cam * rot_nav * DMat3::from_diagonal(scale);
+        let t = self.nav_to_cam * (origin_nav - self.eye_nav_mm);
+        DMat4::from_cols(
+            r.x_axis.extend(0.0),
+            r.y_axis.extend(0.0),
+            r.z_axis.extend(0.0),
+            t.extend(1.0),
+        )
+    }
+}
+
+/// Albedos (linear, 0..1) and lighting of the testbed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TestbedStyle {
+    /// Tire rubber.
+    pub tire: [f32; 3],
+    /// Platform plates and leg cylinders (anodised aluminium).
+    pub platform: [f32; 3],
+    /// Piston rods (polished).
+    pub rod: [f32; 3],
+    /// The gripper's cradles and mechanism frame.
+    pub gripper: [f32; 3],
+    /// Ceiling albedo (and, lit, the camera view's background).
+    pub ceiling: f32,
+    /// Floor albedo (overview only).
+    pub floor: [f32; 3],
+    /// Height of the ceiling above the gear's rest O2, mm (the camera view's ceiling is
+    /// the background; the overview draws the plane this far above the target's base).
+    pub ceiling_above_mm: f64,
+    /// Direction the light travels, O1 (Z1 down): from below and behind the camera up
+    /// toward the ceiling.
+    pub light_dir_nav: DVec3,
+    /// Ambient term.
+    pub ambient: f64,
+    /// Directional weight.
+    pub diffuse: f64,
+}
+
+impl Default for TestbedStyle {
+    fn default() -> Self {
+        Self {
+            tire: [0.12; 3],
+            platform: [0.85, 0.86, 0.88],
+            rod: [0.92; 3],
+            gripper: [0.80, 0.80, 0.78],
+            ceiling: 0.9,
+            floor: [0.55, 0.52, 0.48],
+            ceiling_above_mm: 300.0,
+            light_dir_nav: DVec3::new(0.3, 0.2, -1.0),
+            ambient: 0.35,
+            diffuse: 0.65,
+        }
+    }
+}
+
+impl TestbedStyle {
+    /// The lit shade of the ceiling: the camera view's background.
+    pub fn ceiling_shade(&self) -> f32 {
+        let to_light = -self.light_dir_nav.normalize_or_zero();
+        let lit = self.ambient + self.diffuse * to_light.dot(DVec3::Z).max(0.0);
+        (f64::from(self.ceiling) * lit).clamp(0.0, 1.0) as f32
+    }
+}
+
+/// The unit meshes every part is drawn from (scaled per instance: a diagonal scale keeps a
+/// cylinder's and a cuboid's normals exact, since each is along an axis or perpendicular
+/// to the scaled one).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub(crate) enum UnitMesh {
+    /// Unit-radius, unit-width cylinder along y with `n` facets.
+    Cylinder(u32),
+    /// Unit cube (half-extent 1/2).
+    Cube,
+    /// Unit quad in x-y (half-size 1), normal +z.
+    Quad,
+}
+
+impl Renderer {
+    pub(crate) fn unit_mesh(&mut self, kind: UnitMesh) -> Result<MeshId, RenderError> {
+        if let Some(&id) = self.unit_meshes.get(&kind) {
+            return Ok(id);
+        }
+        let mesh = match kind {
+            UnitMesh::Cylinder(n) => Mesh::cylinder(1.0, 1.0, n),
+            UnitMesh::Cube => Mesh::cuboid([0.5; 3]),
+            UnitMesh::Quad => Mesh::quad(1.0, 1.0),
+        };
+        let id = self.add_mesh(&mesh)?;
+        self.unit_meshes.insert(kind, id);
+        Ok(id)
+    }
+
+    /// The draw list of `testbed` seen from `view` with `style`, each body moved back
+    /// along its current velocity by `rewind_s` seconds (a motion-blur sub-frame; 0: the
+    /// bodies as they are).
+    pub fn testbed_draw_list(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        style: &TestbedStyle,
+        rewind_s: f64,
+    ) -> Result<DrawList, RenderError> {
+        self.paint_testbed(testbed, view, Paint::Shaded(style), rewind_s)
+    }
+
+    /// A label pass of `testbed` from `view`: tire k flat in [`tire_id_colour`]`(k)`,
+    /// every other body flat black when `occluders` (so it hides what is behind it) or
+    /// left out, on black. Read the frame with [`tire_id_of`].
+    pub fn testbed_id_draw_list(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        occluders: bool,
+    ) -> Result<DrawList, RenderError> {
+        self.paint_testbed(testbed, view, Paint::TireIds { occluders }, 0.0)
+    }
+
+    fn paint_testbed(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        paint: Paint<'_>,
+        rewind_s: f64,
+    ) -> Result<DrawList, RenderError> {
+        let style = match paint {
+            Paint::Shaded(s) => *s,
+            Paint::TireIds { .. } => TestbedStyle::default(),
+        };
+        let (ids, occluders) = match paint {
+            Paint::Shaded(_) => (false, true),
+            Paint::TireIds { occluders } => (true, occluders),
+        };
+        let other = |c: [f32; 3]| -> Option<[f32; 3]> {
+            match (ids, occluders) {
+                (false, _) => Some(c),
+                (true, true) => Some([0.0; 3]),
+                (true, false) => None,
+            }
+        };
+        if !rewind_s.is_finite() {
+            return Err(RenderError::NonFinite("motion-blur time offset"));
+        }
+        let world = testbed.world();
+        let tau = rewind_s as f32;
+        // A world point (m) and rotation on `body`, `rewind_s` earlier.
+        let rewind = |body: Option<RigidBodyHandle>, p: Vec3, q: Quat| -> (Vec3, Quat) {
+            match body.and_then(|h| world.bodies.get(h)) {
+                Some(b) if tau != 0.0 => (
+                    p - b.velocity_at_point(p) * tau,
+                    (Quat::from_scaled_axis(-b.angvel() * tau) * q).normalize(),
+                ),
+                _ => (p, q),
+            }
+        };
+        let w_inv = DQuat::from_rotation_x(std::f64::consts::PI); // Rx(π) is its own inverse
+        let mut instances = Vec::with_capacity(64);
+        // Colliders in handle order: a fixed, deterministic order.
+        let mut colliders: Vec<_> = world.colliders.iter().collect();
+        colliders.sort_by_key(|(h, _)| h.into_raw_parts());
+        for (handle, collider) in colliders {
+            if collider.is_sensor() {
+                continue;
+            }
+            let Some(info) = testbed.collider_info(handle) else {
+                continue;
+            };
+            let colour = match info.role {
+                ColliderRole::Tire(k) if ids => Some(tire_id_colour(k)),
+                ColliderRole::Tire(_) => Some(style.tire),
+                ColliderRole::TargetPlatform | ColliderRole::ChaserPlatform => {
+                    other(style.platform)
+                }
+                ColliderRole::Cradle(_) | ColliderRole::Mechanism => other(style.gripper),
+                ColliderRole::Keypoint(_) | ColliderRole::Zone(_) => None,
+            };
+            let Some(colour) = colour else {
+                continue;
+            };
+            let pose = collider.position();
+            let (p, q) = rewind(collider.parent(), pose.translation, pose.rotation);
+            let rot = DMat3::from_quat((w_inv * q.as_dquat()).normalize());
+            let origin = world_to_nav_mm(p.as_dvec3() * 1000.0);
+            let shape = collider.shape();
+            let (mesh, scale) = if let Some(c) = shape.as_cylinder() {
+                let n = if matches!(info.role, ColliderRole::Tire(_)) {
+                    TIRE_SEGMENTS
+                } else {
+                    PART_SEGMENTS
+                };
+                let r = f64::from(c.radius) * 1000.0;
+                let hw = f64::from(c.half_height) * 2000.0;
+                (UnitMesh::Cylinder(n), DVec3::new(r, hw, r))
+            } else if let Some(b) = shape.as_cuboid() {
+                (UnitMesh::Cube, b.half_extents.as_dvec3() * 2000.0)
+            } else {
+                // The testbed builds only cylinders and cuboids besides the markers.
+                continue;
+            };
+            instances.push(Instance {
+                mesh_id: self.unit_mesh(mesh)?,
+                model: to_f32_cols(&view.model(rot, origin, scale)),
+                colour,
+            });
+        }
+        // Piston rods: from each leg's base joint to its top joint.
+        let rod = self.unit_mesh(UnitMesh::Cylinder(PART_SEGMENTS))?;
+        let rod_colour = other(style.rod);
+        for rig in [testbed.target(), testbed.chaser()]
+            .into_iter()
+            .filter(|_| rod_colour.is_some())
+        {
+            let radius = rig.config().piston_radius_mm;
+            let joints = rig.leg_joints_world_mm(&world.bodies);
+            for (leg, (a, b)) in joints.into_iter().enumerate() {
+                let moved = |body, p: DVec3| {
+                    let (p, _) = rewind(Some(body), (p / 1000.0).as_vec3(), Quat::IDENTITY);
+                    world_to_nav_mm(p.as_dvec3() * 1000.0)
+                };
+                let (a, b) = (moved(rig.cylinders()[leg], a), moved(rig.top(), b));
+                let d = b - a;
+                let len = d.length();
+                if len <= 0.0 || !len.is_finite() {
+                    continue;
+                }
+                let rot = DMat3::from_quat(DQuat::from_rotation_arc(DVec3::Y, d / len));
+                instances.push(Instance {
+                    mesh_id: rod,
+                    model: to_f32_cols(&view.model(
+                        rot,
+                        (a + b) / 2.0,
+                        DVec3::new(radius, len, radius),
+                    )),
+                    colour: rod_colour.unwrap_or_default(),
+                });
+            }
+        }
+        let target_base_z = crate::check::target_base(testbed.target_config()).z;
+        if view.ceiling && !ids {
+            let quad = self.unit_mesh(UnitMesh::Quad)?;
+            let z = target_base_z - style.ceiling_above_mm;
+            instances.push(Instance {
+                mesh_id: quad,
+                model: to_f32_cols(&view.model(
+                    DMat3::IDENTITY,
+                    DVec3::new(400.0, 0.0, z),
+                    DVec3::new(20_000.0, 20_000.0, 1.0),
+                )),
+                colour: [style.ceiling; 3],
+            });
+        }
+        if view.floor && !ids {
+            let quad = self.unit_mesh(UnitMesh::Quad)?;
+            let cube = self.unit_mesh(UnitMesh::Cube)?;
+            let floor_z = testbed.chaser_config().base_position_mm[2];
+            instances.push(Instance {
+                mesh_id: quad,
+                model: to_f32_cols(&view.model(
+                    DMat3::IDENTITY,
+                    DVec3::new(400.0, 0.0, floor_z + 1.0),
+                    DVec3::new(20_000.0, 20_000.0, 1.0),
+                )),
+                colour: style.floor,
+            });
+            // The navigation camera: a small dark body at O1 looking along its axis.
+            let cam_to_nav = view.marker_cam_to_nav;
+            instances.push(Instance {
+                mesh_id: cube,
+                model: to_f32_cols(&view.model(
+                    cam_to_nav,
+                    DVec3::ZERO,
+                    DVec3::new(40.0, 40.0, 60.0),
+                )),
+                colour: [0.15, 0.15, 0.2],
+            });
+        }
+        let to_light_nav = -style
+            .light_dir_nav
+            .try_normalize()
+            .ok_or(RenderError::NonFinite("light direction"))?;
+        let background = if ids {
+            [0.0; 3]
+        } else if view.ceiling {
+            [0.75, 0.8, 0.85]
+        } else {
+            [style.ceiling_shade(); 3]
+        };
+        let (ambient, diffuse) = if ids {
+            (1.0, 0.0)
+        } else {
+            (style.ambient, style.diffuse)
+        };
+        Ok(DrawList {
+            instances,
+            light: Light {
+                to_light_cam: view.nav_to_cam * to_light_nav,
+                ambient,
+                diffuse,
+            },
+            background,
+        })
+    }
+
+    /// `testbed` as `view` sees it, in `style`.
+    pub fn render_testbed(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        style: &TestbedStyle,
+    ) -> Result<RgbaImage, RenderError> {
+        let draw = self.testbed_draw_list(testbed, view, style, 0.0)?;
+        self.render(&view.intrinsics, &draw)
+    }
+}
+
+/// How a testbed pass paints its bodies.
+#[derive(Debug, Clone, Copy)]
+enum Paint<'a> {
+    /// Lit, in a style.
+    Shaded(&'a TestbedStyle),
+    /// Flat tire ids (see [`Renderer::testbed_id_draw_list`]).
+    TireIds { occluders: bool },
+}
+
+/// Red level of tire k (`TireId::ALL` order) in a label pass: 50·(k + 1) of 255.
+pub fn tire_id_colour(k: usize) -> [f32; 3] {
+    [(50.0 * (k as f32 + 1.0)) / 255.0, 0.0, 0.0]
+}
+
+/// The tire (0..4) a label-pass pixel shows, if any (anti-aliased edge pixels, which mix
+/// levels, count as none).
+pub fn tire_id_of(px: &image::Rgba<u8>) -> Option<usize> {
+    let r = px[0];
+    (px[1] == 0 && px[2] == 0 && r.is_multiple_of(50) && (50..=200).contains(&r))
+        .then(|| usize::from(r / 50 - 1))
+}
+
+/// Keeps the cache type private to the crate.
+pub(crate) type UnitMeshCache = HashMap<UnitMesh, MeshId>;

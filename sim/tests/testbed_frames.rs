@@ -1,0 +1,446 @@
+//! Camera frames of the whole testbed (every collider drawn by wgpu) and the datasets
+//! written from them: a golden image, ground truth landing on tire pixels, the controller
+//! recovering the pose from rendered frames over the target's motion range, occlusion by
+//! the chaser, camera effects, and every dataset label checked against the scene.
+//!
+//! Regenerate the golden image with `DOCKSIM_REGENERATE_GOLDEN=1 cargo test -p sim --test
+//! testbed_frames golden`.
+
+use std::path::{Path, PathBuf};
+
+use controller::Locator;
+use controller::camera::Distortion;
+use controller::gear::GearPose;
+use controller::vision::Frame;
+use glam::{DMat3, DVec3};
+use image::RgbaImage;
+use rand::{RngExt, SeedableRng};
+use sim::Scene;
+use sim::check::chaser_home_o3;
+use sim::frames::{FrameSource, ViewKind};
+use sim::render::View;
+use sim::render::testbed::tire_id_of;
+use sim::world::testbed::Testbed;
+
+fn scene(name: &str) -> Scene {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes")
+        .join(name);
+    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn golden_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/testbed_camera_rest.png")
+}
+
+fn source(s: &Scene) -> FrameSource {
+    FrameSource::new(s, ViewKind::Camera).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn placed(s: &Scene, gear: &GearPose, chaser: Option<DVec3>) -> Testbed {
+    Testbed::new_posed(s, Some(gear), chaser.map(|o| (o, DMat3::IDENTITY)))
+        .unwrap_or_else(|e| panic!("{gear:?}: {e}"))
+}
+
+/// Random poses within the scene's motion excursion about its rest pose.
+fn motion_poses(s: &Scene, n: usize, seed: u64) -> Vec<GearPose> {
+    let t = s.target.as_ref().expect("target");
+    let (rest, ex) = (t.rest_pose(), t.motion.max_excursion());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let mut d = [0.0; 6];
+            for (k, v) in d.iter_mut().enumerate() {
+                if ex[k] > 0.0 {
+                    *v = rng.random_range(-ex[k]..=ex[k]);
+                }
+            }
+            GearPose {
+                position_mm: rest.position_mm + DVec3::new(d[0], d[1], d[2]),
+                roll_deg: rest.roll_deg + d[3],
+                pitch_deg: rest.pitch_deg + d[4],
+                yaw_deg: rest.yaw_deg + d[5],
+            }
+        })
+        .collect()
+}
+
+fn dark(p: &image::Rgba<u8>) -> bool {
+    p[0] < 60 && p[1] < 60 && p[2] < 60
+}
+
+#[test]
+fn golden_camera_frame_at_rest() {
+    let s = scene("z-motion.json");
+    let tb = Testbed::new(&s).expect("testbed");
+    let img = source(&s).frame(&tb, 1).expect("frame");
+    let path = golden_path();
+    if std::env::var_os("DOCKSIM_REGENERATE_GOLDEN").is_some() {
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("mkdir");
+        img.save(&path).expect("write golden");
+        eprintln!("regenerated {}", path.display());
+        return;
+    }
+    let golden = image::open(&path)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e} (regenerate with DOCKSIM_REGENERATE_GOLDEN=1)",
+                path.display()
+            )
+        })
+        .into_rgba8();
+    assert_eq!(golden.dimensions(), img.dimensions());
+    // Rasterizers may differ on edge pixels (GL vs Vulkan, driver versions): allow 0.3 % of
+    // the pixels to differ by more than 24 levels and a mean difference under 0.3 levels.
+    let mut big = 0usize;
+    let mut sum = 0u64;
+    for (a, b) in golden.pixels().zip(img.pixels()) {
+        let d = (0..3).map(|c| a[c].abs_diff(b[c])).max().unwrap_or(0);
+        sum += u64::from(d);
+        if d > 24 {
+            big += 1;
+        }
+    }
+    let n = (img.width() * img.height()) as usize;
+    let mean = sum as f64 / n as f64;
+    eprintln!("golden: {big} px differ by > 24 levels, mean difference {mean:.4}");
+    assert!(big * 1000 < 3 * n, "{big} of {n} px differ by > 24 levels");
+    assert!(mean < 0.3, "mean difference {mean}");
+}
+
+#[test]
+fn true_tire_centres_land_on_tire_pixels() {
+    let s = scene("compound.json");
+    let mut src = source(&s);
+    for pose in motion_poses(&s, 8, 11) {
+        let tb = placed(&s, &pose, None);
+        let img = src.frame(&tb, 1).expect("frame");
+        // The tires drawn are where the physics put them; their centres are the truth.
+        let truth = tb.gear_pose();
+        for c in s.gear.tire_centres() {
+            let px = s.camera.project_nav(truth.to_nav(c)).expect("in front");
+            let p = img.get_pixel(px.x as u32, px.y as u32);
+            assert!(dark(p), "{pose:?}: tire centre {px:?} shows {p:?}");
+        }
+    }
+}
+
+fn locator(s: &Scene) -> Locator {
+    Locator::new(s.camera, s.gear, s.vision, s.pose).expect("locator")
+}
+
+fn check_located(s: &Scene, src: &mut FrameSource, poses: &[GearPose]) -> usize {
+    let mut loc = locator(s);
+    let mut located = 0;
+    let (mut worst_p, mut worst_a) = (0.0f64, 0.0f64);
+    for pose in poses {
+        let tb = placed(s, pose, None);
+        let img = src.frame(&tb, 3).expect("frame");
+        let truth = tb.gear_pose();
+        match loc.locate(&Frame::from_rgba(&img), None) {
+            Ok(got) => {
+                let (dp, da) = got.pose().error_to(&truth);
+                assert!(dp < 1.5 && da < 0.5, "{truth:?}: {dp:.3} mm, {da:.3}°");
+                worst_p = worst_p.max(dp);
+                worst_a = worst_a.max(da);
+                located += 1;
+            }
+            Err(e) => eprintln!("{truth:?}: refused: {e}"),
+        }
+    }
+    eprintln!("worst error {worst_p:.3} mm, {worst_a:.3}° over {located} frames");
+    located
+}
+
+#[test]
+fn locate_recovers_the_pose_over_the_motion_range() {
+    // The paper's experimental errors (Fig. 15): 1.5 mm and 0.5°.
+    for (name, n) in [("compound.json", 16), ("z-motion.json", 6)] {
+        let s = scene(name);
+        let mut src = source(&s);
+        let poses = motion_poses(&s, n, 5);
+        let located = check_located(&s, &mut src, &poses);
+        eprintln!("{name}: {located} of {n} rendered frames located (all within 1.5 mm / 0.5°)");
+        assert!(
+            located * 10 >= n * 9,
+            "{name}: only {located} of {n} located"
+        );
+    }
+}
+
+#[test]
+fn locate_works_through_lens_distortion_noise_and_defocus() {
+    let mut s = scene("compound.json");
+    s.camera.distortion = Distortion {
+        k1: -0.12,
+        k2: 0.03,
+        p1: 0.0008,
+        p2: -0.0005,
+        k3: 0.0,
+    };
+    s.noise.pixel_sigma = 3.0;
+    s.noise.defocus_sigma_px = 1.0;
+    s.noise.exposure = 0.9;
+    let mut src = source(&s);
+    let poses = motion_poses(&s, 6, 21);
+    let located = check_located(&s, &mut src, &poses);
+    assert!(located >= 5, "{located} of 6 located");
+}
+
+#[test]
+fn motion_blur_smears_a_moving_target() {
+    let mut s = scene("z-motion.json");
+    s.noise.exposure_time_s = 0.1;
+    s.noise.motion_samples = 5;
+    let sharp_scene = scene("z-motion.json");
+    // 1.5 s into the motion: the target moves at ~13 mm/s along Z.
+    let tb = sim::frames::testbed_at(&s, 1.5).expect("testbed");
+    let blurred = source(&s).frame(&tb, 1).expect("frame");
+    let sharp = source(&sharp_scene).frame(&tb, 1).expect("frame");
+    let grey = |p: &image::Rgba<u8>| p[0] > 40 && p[0] < 180;
+    let mixed_blur = blurred.pixels().filter(|p| grey(p)).count();
+    let mixed_sharp = sharp.pixels().filter(|p| grey(p)).count();
+    assert!(
+        mixed_blur > mixed_sharp + 500,
+        "blurred {mixed_blur} vs sharp {mixed_sharp} mid-grey pixels"
+    );
+    // A still target is not blurred: velocities are zero at a placed pose.
+    let still = placed(&s, &s.target.as_ref().expect("t").rest_pose(), None);
+    let a = source(&s).frame(&still, 1).expect("frame");
+    let b = source(&sharp_scene).frame(&still, 1).expect("frame");
+    assert_eq!(a.as_raw(), b.as_raw());
+}
+
+#[test]
+fn a_raised_level_chaser_hides_the_rear_tires() {
+    let s = scene("z-motion.json");
+    let c = s.chaser.as_ref().expect("chaser");
+    let rest = s.target.as_ref().expect("target").rest_pose();
+    let mut src = source(&s);
+    let view = View::camera(&s.camera);
+    let count = |img: &RgbaImage| {
+        let mut n = [0usize; 4];
+        for p in img.pixels() {
+            if let Some(k) = tire_id_of(p) {
+                n[k] += 1;
+            }
+        }
+        n
+    };
+    let home = placed(&s, &rest, None);
+    let seen_home = count(&src.label_pass(&home, &view, true).expect("pass"));
+    let all_home = count(&src.label_pass(&home, &view, false).expect("pass"));
+    assert_eq!(seen_home, all_home, "at the start nothing hides a tire");
+    // Straight up to 10 mm short of the docking height, level: the mechanism's front edge
+    // stands in the sight line to the rear tires.
+    let up = c.mechanism.h_ct_mm - c.mechanism.h_t_mm - 10.0;
+    let raised = placed(&s, &rest, Some(chaser_home_o3(c) - DVec3::Z * up));
+    let seen = count(&src.label_pass(&raised, &view, true).expect("pass"));
+    let all = count(&src.label_pass(&raised, &view, false).expect("pass"));
+    eprintln!("raised: seen {seen:?} of {all:?}");
+    assert!(
+        seen[2] < all[2] && seen[3] < all[3],
+        "rear tires not hidden: {seen:?} of {all:?}"
+    );
+}
+
+fn read_json(p: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().expect("number")
+}
+
+#[test]
+fn dataset_labels_match_the_scene_and_repeat() {
+    let s = scene("compound.json");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = |out: PathBuf| sim::dataset::DatasetOptions {
+        frames: 8,
+        seed: 4,
+        out,
+        randomize_lighting: true,
+        randomize_noise: false,
+        occluded_fraction: 0.5,
+        progress: false,
+    };
+    let a = dir.path().join("a");
+    let summary = sim::dataset::generate(&s, &opts(a.clone())).expect("dataset");
+    assert_eq!(summary.frames, 8);
+    for f in [
+        "README.md",
+        "coco_keypoints.json",
+        "models/obj_000001.ply",
+        "models/models_info.json",
+        "000000/scene_camera.json",
+        "000000/scene_gt.json",
+        "000000/scene_gt_info.json",
+    ] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    let cams = read_json(&a.join("000000/scene_camera.json"));
+    let gts = read_json(&a.join("000000/scene_gt.json"));
+    let infos = read_json(&a.join("000000/scene_gt_info.json"));
+    let coco = read_json(&a.join("coco_keypoints.json"));
+    let anns = coco["annotations"].as_array().expect("annotations");
+    assert_eq!(anns.len(), 8);
+    let mut raised = 0;
+    for ann in anns {
+        let k = ann["image_id"].as_u64().expect("id");
+        let key = k.to_string();
+        let img = image::open(a.join(format!("000000/rgb/{k:06}.png")))
+            .expect("frame")
+            .into_rgba8();
+        assert_eq!(img.dimensions(), (s.camera.width_px, s.camera.height_px));
+        // The pose in O1 is within the scene's motion range about its rest pose.
+        let p = &ann["gear_pose_o1"];
+        let pose = GearPose {
+            position_mm: DVec3::new(f(&p["x_mm"]), f(&p["y_mm"]), f(&p["z_mm"])),
+            roll_deg: f(&p["roll_deg"]),
+            pitch_deg: f(&p["pitch_deg"]),
+            yaw_deg: f(&p["yaw_deg"]),
+        };
+        let t = s.target.as_ref().expect("target");
+        let ex = t.motion.max_excursion();
+        let rest = t.rest_pose();
+        let d = pose.position_mm - rest.position_mm;
+        assert!(
+            d.x.abs() <= ex[0] + 0.01 && d.y.abs() <= ex[1] + 0.01 && d.z.abs() <= ex[2] + 0.01
+        );
+        // BOP: p_cam = R p_model + t, projected with cam_K (OpenCV pixel centres), equals
+        // our camera model's projection less half a pixel; COCO keypoints are ours.
+        let kmat: Vec<f64> = cams[&key]["cam_K"]
+            .as_array()
+            .expect("K")
+            .iter()
+            .map(f)
+            .collect();
+        let gt = &gts[&key][0];
+        let r: Vec<f64> = gt["cam_R_m2c"]
+            .as_array()
+            .expect("R")
+            .iter()
+            .map(f)
+            .collect();
+        let tv: Vec<f64> = gt["cam_t_m2c"]
+            .as_array()
+            .expect("t")
+            .iter()
+            .map(f)
+            .collect();
+        let n2c = s.camera.nav_to_cam();
+        let t_expect = n2c * pose.position_mm;
+        assert!((DVec3::new(tv[0], tv[1], tv[2]) - t_expect).length() < 1e-6);
+        let kps: Vec<f64> = ann["keypoints"]
+            .as_array()
+            .expect("kps")
+            .iter()
+            .map(f)
+            .collect();
+        let model_points = {
+            let kp = s.gear.keypoints();
+            let c = s.gear.tire_centres();
+            [kp[0], kp[1], kp[2], c[0], c[1], c[2], c[3]]
+        };
+        let label_seen = |j: usize| kps[3 * j + 2] as u8;
+        for (j, m) in model_points.iter().enumerate() {
+            let pc = DVec3::new(
+                r[0] * m.x + r[1] * m.y + r[2] * m.z + tv[0],
+                r[3] * m.x + r[4] * m.y + r[5] * m.z + tv[1],
+                r[6] * m.x + r[7] * m.y + r[8] * m.z + tv[2],
+            );
+            let (u, v) = (
+                kmat[0] * pc.x / pc.z + kmat[2],
+                kmat[4] * pc.y / pc.z + kmat[5],
+            );
+            let vis = label_seen(j);
+            if vis == 0 {
+                continue;
+            }
+            assert!(
+                (u + 0.5 - kps[3 * j]).abs() < 1e-6 && (v + 0.5 - kps[3 * j + 1]).abs() < 1e-6,
+                "frame {k} keypoint {j}: BOP ({u}, {v}) vs COCO ({}, {})",
+                kps[3 * j],
+                kps[3 * j + 1]
+            );
+            // A keypoint marked seen at a tire centre shows a dark tire pixel.
+            if j >= 3 && vis == 2 {
+                let px = img.get_pixel(kps[3 * j] as u32, kps[3 * j + 1] as u32);
+                assert!(dark(px), "frame {k} keypoint {j} marked seen shows {px:?}");
+            }
+        }
+        let info = &infos[&key][0];
+        let frac = f(&info["visib_fract"]);
+        assert!((0.0..=1.0).contains(&frac));
+        if info["chaser_raised"].as_bool().expect("bool") {
+            raised += 1;
+        } else {
+            assert!(
+                (frac - 1.0).abs() < 1e-12,
+                "frame {k}: nothing in front, yet {frac}"
+            );
+            assert!((3..7).all(|j| label_seen(j) == 2), "frame {k}: {kps:?}");
+        }
+        let bbox: Vec<i64> = info["bbox_obj"]
+            .as_array()
+            .expect("bbox")
+            .iter()
+            .map(|v| v.as_i64().expect("int"))
+            .collect();
+        for j in 3..7 {
+            let (x, y) = (kps[3 * j], kps[3 * j + 1]);
+            assert!(
+                x >= bbox[0] as f64
+                    && y >= bbox[1] as f64
+                    && x <= (bbox[0] + bbox[2]) as f64
+                    && y <= (bbox[1] + bbox[3]) as f64,
+                "frame {k}: keypoint {j} outside bbox_obj {bbox:?}"
+            );
+        }
+    }
+    assert!(raised > 0, "no frame had the chaser raised");
+    // The same seed gives identical files.
+    let b = dir.path().join("b");
+    sim::dataset::generate(&s, &opts(b.clone())).expect("dataset");
+    for f in [
+        "coco_keypoints.json",
+        "000000/scene_gt.json",
+        "000000/scene_gt_info.json",
+        "000000/rgb/000003.png",
+        "000000/rgb/000007.png",
+    ] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).expect("a"),
+            std::fs::read(b.join(f)).expect("b"),
+        );
+        assert!(x == y, "{f} differs between two runs with the same seed");
+    }
+}
+
+#[test]
+fn dataset_into_an_unwritable_folder_is_refused() {
+    let s = scene("z-motion.json");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("not-a-folder");
+    std::fs::write(&file, b"x").expect("write");
+    let err = sim::dataset::generate(
+        &s,
+        &sim::dataset::DatasetOptions {
+            frames: 2,
+            seed: 1,
+            out: file.join("sub"),
+            randomize_lighting: false,
+            randomize_noise: false,
+            occluded_fraction: 0.0,
+            progress: false,
+        },
+    )
+    .expect_err("must fail");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("not-a-folder") && msg.contains("cannot create"),
+        "{msg}"
+    );
+}
