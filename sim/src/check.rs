@@ -12,6 +12,7 @@
 //! `gripper.height_mm` along its z.
 
 use controller::gear::GearPose;
+use controller::guidance::{ChasePlan, Phase};
 use controller::pose::refine;
 use glam::{DMat3, DQuat, DVec3};
 use serde::Serialize;
@@ -69,6 +70,11 @@ pub struct CheckSummary {
     /// Profile samples checked (every [`PROFILE_STEP_S`]).
     pub profile_samples: usize,
 }
+
+/// How far the foremost point may overlap a rear tire's sight line in the plan, mm: eq. 4
+/// is a side view through the rear axle's middle, and the real lines to B and C run a
+/// little lower (2.9 mm at F for the default gear; see `controller::guidance::plan`).
+pub const SIGHT_LINE_TOLERANCE_MM: f64 = 4.0;
 
 /// The target platform's base origin in O1.
 pub fn target_base(t: &TargetConfig) -> DVec3 {
@@ -192,16 +198,42 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         .map_err(|e| fail("chaser.platform", e.to_string()))?;
     leg_range(&chaser.platform, &home, &mut c_range);
     let start = motion.pose_at(&rest, 0.0);
+    let m = &chaser.mechanism;
     let gap = chaser_home_o3(chaser).z - start.position_mm.z;
-    if (gap - chaser.mechanism.h_ct_mm).abs() > 1.0 {
+    if (gap - (m.h_ct_mm + m.h_c_mm)).abs() > 1.0 {
         return Err(fail(
             "chaser.mechanism.h_ct_mm",
             format!(
-                "the chaser's home puts O3 {gap:.1} mm below O2 at t = 0, not h_CT = {} mm (move chaser.base_position_mm or change h_ct_mm)",
-                chaser.mechanism.h_ct_mm
+                "the chaser's home puts O3 {gap:.1} mm below O2 at t = 0, not h_CT + H_C = {} mm (phase 1 of eq. 4: the mechanism's top h_CT below O2, O3 H_C below it; move chaser.base_position_mm or change h_ct_mm)",
+                m.h_ct_mm + m.h_c_mm
             ),
         ));
     }
+
+    // The chase plan (eq. 4) from the start: every phase reachable, the sight lines to
+    // the rear tires clear until phase 3.
+    let mech = m.to_guidance();
+    mech.validate()
+        .map_err(|e| fail("chaser.mechanism", e.to_string()))?;
+    let plan = ChasePlan::new(&mech, gear, &start).map_err(|e| {
+        fail(
+            "chaser.mechanism",
+            format!("no chase plan at the start: {e}"),
+        )
+    })?;
+    for phase in Phase::ALL {
+        let p = plan.pose(phase);
+        let pc = chaser_platform_pose(chaser, p.position_mm, p.chaser_to_nav());
+        chaser.platform.reachable(&pc).map_err(|e| {
+            fail(
+                "chaser.platform",
+                format!("the chaser cannot fly {phase} of the plan: {e}"),
+            )
+        })?;
+        leg_range(&chaser.platform, &pc, &mut c_range);
+    }
+    plan.check_sight_line(&mech, gear, &start, DVec3::ZERO, SIGHT_LINE_TOLERANCE_MM)
+        .map_err(|e| fail("chaser.mechanism", format!("the plan hides the tires: {e}")))?;
 
     // The camera sees the four tires, apart, at the start.
     let cam = &scene.camera;

@@ -330,7 +330,7 @@ fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
         (Some(c), true) => {
             // Straight up from the start toward the docking height, level: the path the
             // plan's tilt exists to avoid.
-            let rise = c.mechanism.h_ct_mm - c.mechanism.h_t_mm;
+            let rise = c.mechanism.h_ct_mm + c.mechanism.h_c_mm - c.mechanism.h_t_mm;
             let frac = rng.random_range(0.4..1.0);
             Some(chaser_home_o3(c) - DVec3::Z * rise * frac)
         }

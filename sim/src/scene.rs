@@ -128,6 +128,20 @@ pub struct MechanismConfig {
     pub h_ct_mm: f64,
 }
 
+impl MechanismConfig {
+    /// The controller's eq. 4 mechanism (angles in radians).
+    pub fn to_guidance(&self) -> controller::guidance::Mechanism {
+        controller::guidance::Mechanism {
+            l_c0_mm: self.l_c0_mm,
+            h_c_mm: self.h_c_mm,
+            a_c_mm: self.a_c_mm,
+            beta0: self.beta0_deg.to_radians(),
+            h_t_mm: self.h_t_mm,
+            h_ct_mm: self.h_ct_mm,
+        }
+    }
+}
+
 /// The chaser: a Stewart platform on the floor carrying the gripper; the camera is fixed
 /// on its base (O1). The platform's own z axis points up (−Z1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -233,7 +233,7 @@ fn a_raised_level_chaser_hides_the_rear_tires() {
     assert_eq!(seen_home, all_home, "at the start nothing hides a tire");
     // Straight up to 10 mm short of the docking height, level: the mechanism's front edge
     // stands in the sight line to the rear tires.
-    let up = c.mechanism.h_ct_mm - c.mechanism.h_t_mm - 10.0;
+    let up = c.mechanism.h_ct_mm + c.mechanism.h_c_mm - c.mechanism.h_t_mm - 10.0;
     let raised = placed(&s, &rest, Some(chaser_home_o3(c) - DVec3::Z * up));
     let seen = count(&src.label_pass(&raised, &view, true).expect("pass"));
     let all = count(&src.label_pass(&raised, &view, false).expect("pass"));

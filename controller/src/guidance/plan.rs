@@ -14,24 +14,31 @@
 //!   point, and (90° − β_C) + (β1 + β2) = 180° gives β_C = β1 + β2 − 90° = β1 − asin(r/d).
 //!   No real β_C exists when d ≤ r (the camera inside the tire); β_C ≤ 0 means the
 //!   tangent does not rise, and there is no sight line for the chaser to stay below.
-//! - **Phase 2 → 3 is a rotation about F.** 2·a_c·sin(β_C/2) is the chord swept by O3
-//!   when the body turns by β_C about F (|F − O3| = a_c), and β_b = 90° − β0 + β_C/2 is
-//!   the chord's angle to X1. The paper's signs (O3 moves along −X1 and −Z1, "clockwise
-//!   about Y1") hold exactly when F lies forward of and above O3 at β0
-//!   (F − O3 = a_c·(cos β0, 0, −sin β0) in the level chaser frame, Z down) and the turn
-//!   lowers the nose: pitch −β_C in [`GearPose`]'s convention (positive pitch raises +x).
-//!   So F does not move from phase 2 to 3: it stays on the sight line (a test checks it).
+//! - **F, the foremost point, is the mechanism's top edge nearest the camera**, between
+//!   the camera and the tires (L_C0 < L_T1): the only part of the chaser that can stand
+//!   in the sight line to the rear tires. h_C = L_C0·tan β_C raises it from the camera's
+//!   height onto the sight line (phase 2).
+//! - **Phase 2 → 3 is a rotation by β_C about F.** 2·a_c·sin(β_C/2) is the chord swept by
+//!   O3 when the body turns by β_C about F (|F − O3| = a_c), and β_b = 90° − β0 + β_C/2
+//!   is the chord's angle to X1 when O3 lies behind F and below it at β0
+//!   (O3 − F = a_c·(cos β0, 0, sin β0) in the level chaser frame, Z down, F on the top,
+//!   O3 on the bottom plane: a_c·sin β0 = H_C, which [`Mechanism::validate`] checks). The
+//!   turn raises the far end (pitch +β_C in [`GearPose`]'s convention) so that the top
+//!   plane lies along the rising sight line: F stays on it and nothing else rises above
+//!   it, while O3 gains H_CZ toward the gear. **Deviation:** with F between the camera
+//!   and the tires this turn moves O3 along +X1 by H_CX (and phase 3 → 4 back along −X1);
+//!   the paper prints −X1 then +X1, which would put F behind the rear tires, where it
+//!   could not hide them. Magnitudes are the paper's.
 //! - **h_CT is measured from O2 to the mechanism's top (the level of F) at phase 1, and
 //!   O3 lies H_C below that top.** The symbol list says "O2 to O3", but eq. 4 and the
 //!   phase 3 → 4 rise only agree with that reading: β1 = atan(h_CT/(L_T1 + R_T1)) and
 //!   h_C = L_C0·tan β_C put the top, F included, at the camera's height at phase 1, and
 //!   the paper's rise (H_C + h_CT) − (H_CZ + h_C + H_T) brings O3 to H_T below O2 only if
-//!   O3 started h_CT + H_C below O2. Hence F on the top and O3 on the bottom plane:
-//!   a_c·sin β0 = H_C, which [`Mechanism::validate`] checks. A scene that means
-//!   "O2 to O3" converts with h_ct = (O2 to O3) − H_C.
+//!   O3 started h_CT + H_C below O2. A scene that means "O2 to O3" converts with
+//!   h_ct = (O2 to O3) − H_C.
 //! - **Where the paper's figure is only exact.** F lies exactly on the sight line at
 //!   phases 2-3 when the paper's Fig. 8 holds: O2 at Z1 = −h_CT (the top level with the
-//!   camera at phase 1) and L_C0 = L_T1 + a_c·cos β0. We take L_T1 from the (predicted)
+//!   camera at phase 1) and L_C0 = L_T1 − a_c·cos β0. We take L_T1 from the (predicted)
 //!   gear pose and everything else from [`Mechanism`], as the paper does;
 //!   [`ChasePlan::check_sight_line`] measures the real clearance to both rear tires, in
 //!   3-D. Eq. 4 is a side view through the midpoint D of the rear tires: the sight lines
@@ -152,10 +159,11 @@ impl Mechanism {
         Ok(())
     }
 
-    /// F − O3 in the level chaser frame (x forward, z down), mm.
+    /// F − O3 in the level chaser frame (x forward, z down), mm: F is toward the camera
+    /// and above.
     pub fn foremost_offset(&self) -> DVec3 {
         DVec3::new(
-            self.a_c_mm * self.beta0.cos(),
+            -self.a_c_mm * self.beta0.cos(),
             0.0,
             -self.a_c_mm * self.beta0.sin(),
         )
@@ -169,7 +177,7 @@ pub enum Phase {
     Start,
     /// Phase 2: risen straight up by h_C; F on the sight line.
     Raised,
-    /// Phase 3: backed off by H_CX, up by H_CZ, nose down by β_C.
+    /// Phase 3: turned about F by β_C (far end up): +X1 by H_CX, up by H_CZ.
     Tilted,
     /// Phase 4: docked, O3 at H_T below O2 in the gear's attitude.
     Docked,
@@ -251,7 +259,8 @@ pub struct Eq4 {
     pub h_c_rise_mm: f64,
     /// β_b = 180° − β0 − (180° − β_C)/2.
     pub beta_b: f64,
-    /// H_CX = 2·a_c·sin(β_C/2)·cos β_b: backing off (−X1) from phase 2 to 3.
+    /// H_CX = 2·a_c·sin(β_C/2)·cos β_b: the X1 move from phase 2 to 3 (along +X1 in our
+    /// reading, see the module docs).
     pub h_cx_mm: f64,
     /// H_CZ = 2·a_c·sin(β_C/2)·sin β_b: rise (−Z1) from phase 2 to 3.
     pub h_cz_mm: f64,
@@ -366,8 +375,8 @@ impl ChasePlan {
             ..start
         };
         let tilted = ChaserPose {
-            position_mm: raised.position_mm - DVec3::new(eq4.h_cx_mm, 0.0, eq4.h_cz_mm),
-            pitch_deg: -eq4.beta_c.to_degrees(),
+            position_mm: raised.position_mm + DVec3::new(eq4.h_cx_mm, 0.0, -eq4.h_cz_mm),
+            pitch_deg: eq4.beta_c.to_degrees(),
             ..raised
         };
         let docked = ChaserPose {
@@ -510,7 +519,7 @@ mod tests {
         let a_c = 80.0;
         let beta0 = 30f64.to_radians();
         Mechanism {
-            l_c0_mm: 400.0 + a_c * beta0.cos(),
+            l_c0_mm: 400.0 - a_c * beta0.cos(),
             h_c_mm: a_c * beta0.sin(),
             a_c_mm: a_c,
             beta0,
@@ -567,13 +576,13 @@ mod tests {
         // 1 → 2: straight up by h_C.
         let d12 = p2.position_mm - p1.position_mm;
         assert!((d12 - DVec3::new(0.0, 0.0, -e.h_c_rise_mm)).length() < 1e-12);
-        // 2 → 3: −X1 by H_CX, −Z1 by H_CZ, clockwise (nose down) by β_C.
+        // 2 → 3: +X1 by H_CX, −Z1 by H_CZ, far end up by β_C.
         let d23 = p3.position_mm - p2.position_mm;
-        assert!((d23 - DVec3::new(-e.h_cx_mm, 0.0, -e.h_cz_mm)).length() < 1e-12);
-        assert!((p3.pitch_deg + e.beta_c.to_degrees()).abs() < 1e-12);
-        // 3 → 4: +X1 by H_CX and up by the paper's rise; O3 at H_T below O2.
+        assert!((d23 - DVec3::new(e.h_cx_mm, 0.0, -e.h_cz_mm)).length() < 1e-12);
+        assert!((p3.pitch_deg - e.beta_c.to_degrees()).abs() < 1e-12);
+        // 3 → 4: −X1 by H_CX and up by the paper's rise; O3 at H_T below O2.
         let d34 = p4.position_mm - p3.position_mm;
-        assert!((d34.x - e.h_cx_mm).abs() < 1e-9, "{d34:?}");
+        assert!((d34.x + e.h_cx_mm).abs() < 1e-9, "{d34:?}");
         assert!(
             (-d34.z - e.paper_rise_3_to_4_mm(&m)).abs() < 1e-9,
             "{d34:?}"

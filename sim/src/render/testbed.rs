@@ -42,6 +42,9 @@ pub struct View {
     pub floor: bool,
     /// The navigation camera's frame → O1, for its marker in the overview.
     pub marker_cam_to_nav: DMat3,
+    /// A light direction (O1) replacing the style's: the overview lights the room from
+    /// above, the camera view keeps the testbed's light from below.
+    pub light_dir_nav: Option<DVec3>,
 }
 
 impl View {
@@ -54,14 +57,15 @@ impl View {
             ceiling: false,
             floor: false,
             marker_cam_to_nav: camera.cam_to_nav(),
+            light_dir_nav: None,
         }
     }
 
     /// A third-person view of the testbed, beside it (−Y1 side) and a little above the
     /// camera, looking at `look_at_nav_mm` (O1), with `camera`'s image size and a focal
-    /// length that fits about 2.4 m across the image width.
+    /// length that fits about 1.5 m across the image width.
     pub fn overview(camera: &Camera, look_at_nav_mm: DVec3) -> Self {
-        let eye = look_at_nav_mm + DVec3::new(-700.0, -2300.0, -350.0);
+        let eye = look_at_nav_mm + DVec3::new(-450.0, -1500.0, -250.0);
         let forward = (look_at_nav_mm - eye).normalize();
         // Image "down" is +Z1 (Z1 points down), kept perpendicular to the optical axis.
         let down = (DVec3::Z - forward * forward.dot(DVec3::Z)).normalize();
@@ -69,7 +73,7 @@ impl View {
         // Rows of nav→cam are the camera axes (x right, y down, z forward) in O1.
         let nav_to_cam = DMat3::from_cols(right, down, forward).transpose();
         let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
-        let f = w * 2300.0 / 2400.0;
+        let f = w * 1570.0 / 1500.0;
         let intrinsics = Camera {
             fx_px: f,
             fy_px: f,
@@ -85,6 +89,7 @@ impl View {
             ceiling: true,
             floor: true,
             marker_cam_to_nav: camera.cam_to_nav(),
+            light_dir_nav: Some(DVec3::new(0.5, 0.8, 1.0)),
         }
     }
 
@@ -137,7 +142,7 @@ impl Default for TestbedStyle {
             rod: [0.92; 3],
             gripper: [0.80, 0.80, 0.78],
             ceiling: 0.9,
-            floor: [0.55, 0.52, 0.48],
+            floor: [0.62, 0.6, 0.56],
             ceiling_above_mm: 300.0,
             light_dir_nav: DVec3::new(0.3, 0.2, -1.0),
             ambient: 0.35,
@@ -366,8 +371,9 @@ impl Renderer {
                 colour: [0.15, 0.15, 0.2],
             });
         }
-        let to_light_nav = -style
+        let to_light_nav = -view
             .light_dir_nav
+            .unwrap_or(style.light_dir_nav)
             .try_normalize()
             .ok_or(RenderError::NonFinite("light direction"))?;
         let background = if ids {

@@ -239,13 +239,21 @@ impl Default for PhysicsTiming {
     }
 }
 
+/// Contact prediction distance, m. Rapier's default (0.02 m, for metre-sized bodies)
+/// made the gripper's front wall push on a tire 9 mm away at 100 mm/s (measured in the
+/// docking test): 2 mm suits this millimetre-scale testbed, whose closing speeds stay below
+/// 0.5 m/s (0.5 mm a step).
+pub const PREDICTION_DISTANCE_M: f32 = 0.002;
+
 impl PhysicsTiming {
-    /// Rapier's integration parameters for this timing (everything else at its default).
+    /// Rapier's integration parameters for this timing, with a contact prediction
+    /// distance of [`PREDICTION_DISTANCE_M`] (everything else at its default).
     pub fn integration_parameters(&self) -> IntegrationParameters {
         IntegrationParameters {
             dt: self.dt_s as f32,
             num_solver_iterations: self.substeps.max(1),
             num_internal_pgs_iterations: self.pgs_iterations.max(1),
+            normalized_prediction_distance: PREDICTION_DISTANCE_M,
             ..IntegrationParameters::default()
         }
     }

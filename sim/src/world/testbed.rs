@@ -59,6 +59,10 @@ use crate::scene::{ChaserConfig, Scene, TargetConfig};
 
 /// Gap between a docked tire's bottom and its cradle's top, mm.
 pub const CRADLE_CLEARANCE_MM: f64 = 1.0;
+/// Thickness of the mechanism's slab above its bottom plane (O3), mm.
+const MECHANISM_SLAB_MM: f64 = 4.0;
+/// Thickness (along X) of the mechanism's front wall, mm.
+const MECHANISM_WALL_MM: f64 = 10.0;
 
 /// Radius of the keypoint marker balls, mm.
 const MARKER_RADIUS_MM: f64 = 0.25;
@@ -415,33 +419,41 @@ impl Testbed {
             );
         }
 
-        // The mechanism's frame (Fig. 8) under the cradles: its bottom plane through the
-        // foremost point, a_c from O3 at β0 below it toward the camera; H_C tall but its
-        // top kept 2 mm under the cradles' so a seated tire rests on its cradles only.
+        // The mechanism (Fig. 8, `controller::guidance::plan`): O3 on its bottom plane, a
+        // slab under the cradles, and a front wall toward the camera whose top edge is the
+        // foremost point F, a_c from O3 at β0 (H_C = a_c·sin β0 above the bottom). F is
+        // what the plan keeps out of the sight line to the rear tires; raised level, the
+        // wall hides them.
         let m = &chaser_cfg.mechanism;
         let beta0 = m.beta0_deg.to_radians();
         let foremost_x = -m.a_c_mm * beta0.cos();
-        let below_o3 = m.a_c_mm * beta0.sin();
-        let bottom = (g.height_mm - below_o3).max(plate_top_mm);
-        let top = (bottom + m.h_c_mm).min(cradle_top - 2.0);
-        if top > bottom {
-            let rear_x = zone_centres_top_mm
-                .iter()
-                .map(|c| c.x)
-                .fold(f64::MIN, f64::max)
-                + 25.0;
-            let half_y = gear.rear_track_mm / 2.0 + gear.tire_width_mm / 2.0 + 5.0;
-            let half = DVec3::new((rear_x - foremost_x) / 2.0, half_y, (top - bottom) / 2.0);
+        let wall_top = g.height_mm + m.a_c_mm * beta0.sin();
+        let rear_x = zone_centres_top_mm
+            .iter()
+            .map(|c| c.x)
+            .fold(f64::MIN, f64::max)
+            + 25.0;
+        let half_y = gear.rear_track_mm / 2.0 + gear.tire_width_mm / 2.0 + 5.0;
+        let slab_top = (g.height_mm + MECHANISM_SLAB_MM).min(cradle_top - 2.0);
+        let parts = [
+            // (name, x range, z range) in the top frame.
+            ("mechanism", [foremost_x, rear_x], [g.height_mm, slab_top]),
+            (
+                "mechanism_front",
+                [foremost_x, foremost_x + MECHANISM_WALL_MM],
+                [g.height_mm, wall_top],
+            ),
+        ];
+        for (part, [x0, x1], [z0, z1]) in parts {
+            if !(x1 > x0 && z1 > z0) {
+                continue;
+            }
             let c = ColliderBuilder::cuboid(
-                (half.x / MM_PER_M) as f32,
-                (half.y / MM_PER_M) as f32,
-                (half.z / MM_PER_M) as f32,
+                ((x1 - x0) / 2.0 / MM_PER_M) as f32,
+                (half_y / MM_PER_M) as f32,
+                ((z1 - z0) / 2.0 / MM_PER_M) as f32,
             )
-            .translation(to_m(DVec3::new(
-                (rear_x + foremost_x) / 2.0,
-                0.0,
-                (top + bottom) / 2.0,
-            )))
+            .translation(to_m(DVec3::new((x0 + x1) / 2.0, 0.0, (z0 + z1) / 2.0)))
             .density(0.0)
             .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
             .active_events(events)
@@ -452,7 +464,7 @@ impl Testbed {
             names.insert(
                 h,
                 ColliderInfo {
-                    name: "chaser.gripper.mechanism".into(),
+                    name: format!("chaser.gripper.{part}"),
                     role: ColliderRole::Mechanism,
                 },
             );
@@ -820,8 +832,9 @@ mod tests {
         let (dp, da) = tb.gear_pose().error_to(&rest);
         assert!(dp < 0.1 && da < 0.01, "gear {dp} mm {da} deg");
         let (o3, r) = tb.o3();
-        let h_ct = s.chaser.as_ref().unwrap().mechanism.h_ct_mm;
-        let expected = rest.position_mm + DVec3::Z * h_ct;
+        // Phase 1 of eq. 4: O3 h_CT + H_C below O2.
+        let m = s.chaser.as_ref().unwrap().mechanism;
+        let expected = rest.position_mm + DVec3::Z * (m.h_ct_mm + m.h_c_mm);
         assert!(o3.distance(expected) < 0.1, "O3 {o3} vs {expected}");
         assert!(o3.distance(tb.home_o3()) < 0.1);
         assert!(
