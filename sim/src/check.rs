@@ -71,10 +71,9 @@ pub struct CheckSummary {
     pub profile_samples: usize,
 }
 
-/// How far the foremost point may overlap a rear tire's sight line in the plan, mm: eq. 4
-/// is a side view through the rear axle's middle, and the real lines to B and C run a
-/// little lower (2.9 mm at F for the default gear; see `controller::guidance::plan`).
-pub const SIGHT_LINE_TOLERANCE_MM: f64 = 4.0;
+/// How far below the real sight lines to the rear tires the chase keeps the foremost point,
+/// mm (`ChasePlan::with_clearance`: eq. 4's side view alone overlaps B and C by 2.9 mm).
+pub const PLAN_CLEARANCE_MM: f64 = 3.0;
 
 /// The target platform's base origin in O1.
 pub fn target_base(t: &TargetConfig) -> DVec3 {
@@ -107,6 +106,18 @@ pub fn chaser_platform_pose(c: &ChaserConfig, o3: DVec3, rotation_nav: DMat3) ->
     let top = o3_base - r_base * DVec3::new(0.0, 0.0, c.gripper.height_mm);
     let home = DVec3::new(0.0, 0.0, c.platform.home_height_mm);
     PlatformPose::new(top - home, DQuat::from_mat3(&r_base))
+}
+
+/// The inverse of [`chaser_platform_pose`]: O3 in O1 (mm) and the gripper's rotation
+/// (O1) from its home attitude, for the chaser platform at `pose`.
+pub fn chaser_o3_of(c: &ChaserConfig, pose: &PlatformPose) -> (DVec3, DMat3) {
+    let b = chaser_base_to_nav();
+    let base = DVec3::from_array(c.base_position_mm);
+    let r_base = DMat3::from_quat(pose.rotation);
+    let home = DVec3::new(0.0, 0.0, c.platform.home_height_mm);
+    let top = pose.translation_mm + home;
+    let o3_base = top + r_base * DVec3::new(0.0, 0.0, c.gripper.height_mm);
+    (base + b * o3_base, b * r_base * b.transpose())
 }
 
 /// O3 at the chaser's home pose, in O1.
@@ -215,12 +226,13 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
     let mech = m.to_guidance();
     mech.validate()
         .map_err(|e| fail("chaser.mechanism", e.to_string()))?;
-    let plan = ChasePlan::new(&mech, gear, &start).map_err(|e| {
-        fail(
-            "chaser.mechanism",
-            format!("no chase plan at the start: {e}"),
-        )
-    })?;
+    let plan = ChasePlan::with_clearance(&mech, gear, &start, DVec3::ZERO, PLAN_CLEARANCE_MM)
+        .map_err(|e| {
+            fail(
+                "chaser.mechanism",
+                format!("no chase plan at the start: {e}"),
+            )
+        })?;
     for phase in Phase::ALL {
         let p = plan.pose(phase);
         let pc = chaser_platform_pose(chaser, p.position_mm, p.chaser_to_nav());
@@ -232,7 +244,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         })?;
         leg_range(&chaser.platform, &pc, &mut c_range);
     }
-    plan.check_sight_line(&mech, gear, &start, DVec3::ZERO, SIGHT_LINE_TOLERANCE_MM)
+    plan.check_sight_line(&mech, gear, &start, DVec3::ZERO, 0.0)
         .map_err(|e| fail("chaser.mechanism", format!("the plan hides the tires: {e}")))?;
 
     // The camera sees the four tires, apart, at the start.

@@ -4,10 +4,12 @@
 
 pub mod check;
 pub mod dataset;
+pub mod episode;
 pub mod frames;
 pub mod motion;
 pub mod plot;
 pub mod render;
+pub mod report;
 pub mod scene;
 pub mod world;
 

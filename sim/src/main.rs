@@ -109,6 +109,29 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         occluded_fraction: f64,
     },
+    /// Fly one closed-loop docking episode: frames rendered every T_s, the controller's
+    /// vision, prediction, plan and speed control commanding the chaser, the contacts
+    /// scoring it. Writes DIR/episode.json, trajectory.csv, frames.csv and the paper's
+    /// plots; prints a one-line summary. Exits 0 whatever the outcome.
+    Run {
+        /// The scene file.
+        scene: PathBuf,
+        /// Prediction on (the scene's predictor) or off (chase the last measurement).
+        #[arg(long, value_enum)]
+        prediction: Option<OnOff>,
+        /// Seed of the target's perturbation and the pixel noise.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder.
+        #[arg(long, default_value = "episode")]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum OnOff {
+    On,
+    Off,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -159,6 +182,31 @@ fn run(cli: Cli) -> Result<()> {
             view,
             samples,
         } => render(&scene, t, &out, view, samples),
+        Command::Run {
+            scene,
+            prediction,
+            seed,
+            out,
+        } => {
+            let s = Scene::load(&scene)?;
+            let opts = sim::episode::EpisodeOptions {
+                prediction: prediction.map(|p| p == OnOff::On),
+                seed,
+                keep_frames: true,
+            };
+            let rec = sim::episode::run_episode(&s, &opts)
+                .with_context(|| scene.display().to_string())?;
+            let chaser = s.chaser.as_ref().context("the scene has no chaser")?;
+            sim::report::write_episode(&out, &rec, &s.gear, chaser.mechanism.h_t_mm)?;
+            println!("{}", sim::report::summary_line(&rec));
+            eprintln!(
+                "docksim: wrote {} (simulated {:.2} s in {:.2} s of wall time)",
+                out.display(),
+                rec.end_s,
+                rec.wall_s
+            );
+            Ok(())
+        }
         Command::Dataset {
             scene,
             frames,

@@ -168,6 +168,31 @@ pub enum Predictor {
     Linear,
     /// A constant-acceleration Kalman filter.
     Kalman,
+    /// A sinusoid fitted over a sliding window of poses (each component).
+    Sinusoid,
+}
+
+impl Predictor {
+    /// The controller's predictor of this kind, default parameters.
+    pub fn kind(self) -> controller::guidance::PredictorKind {
+        use controller::guidance::PredictorKind as K;
+        match self {
+            Self::Off => K::Off,
+            Self::Linear => K::Linear,
+            Self::Kalman => K::Kalman(Default::default()),
+            Self::Sinusoid => K::Sinusoid(Default::default()),
+        }
+    }
+
+    /// The snake_case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Off => "off",
+            Self::Linear => "linear",
+            Self::Kalman => "kalman",
+            Self::Sinusoid => "sinusoid",
+        }
+    }
 }
 
 /// The chaser's guidance (paper III-A2, IV).
@@ -186,6 +211,14 @@ pub struct ControllerConfig {
     pub predictor: Predictor,
     /// No pose for longer than this ends the episode as `lost_target`, s.
     pub lost_target_timeout_s: f64,
+    /// Mean speed of the final, blind move from phase 3 to 4, mm/s (the paper: shorter
+    /// than T_s, no speed control).
+    #[serde(default = "default_final_speed")]
+    pub final_speed_mm_s: f64,
+}
+
+fn default_final_speed() -> f64 {
+    60.0
 }
 
 /// The physics step and the platforms' motor gains (see `world::rig` for the choice).
@@ -557,10 +590,10 @@ impl Scene {
                     "must be within [0°, 90°)",
                 ));
             }
-            if m.h_ct_mm <= m.h_t_mm {
+            if m.h_ct_mm + m.h_c_mm <= m.h_t_mm {
                 return Err(SceneIssue::new(
                     "chaser.mechanism.h_ct_mm",
-                    "the start gap h_CT must exceed the docked gap H_T",
+                    "the start gap h_CT + H_C (O2 to O3 at phase 1) must exceed the docked gap H_T",
                 ));
             }
         }
@@ -570,6 +603,7 @@ impl Scene {
             check_positive("controller.command_period_s", c.command_period_s)?;
             check_positive("controller.phase3_speed_mm_s", c.phase3_speed_mm_s)?;
             check_positive("controller.lost_target_timeout_s", c.lost_target_timeout_s)?;
+            check_positive("controller.final_speed_mm_s", c.final_speed_mm_s)?;
             if c.command_period_s > c.pose_period_s {
                 return Err(SceneIssue::new(
                     "controller.command_period_s",

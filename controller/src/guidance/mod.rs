@@ -2,12 +2,15 @@
 //!
 //! - [`plan`]: the four-phase chase plan of Fig. 8 and eq. 4, the sight-line clearance;
 //! - [`predict`]: the target's pose ahead of time (eq. 5-8: linear, Kalman, sinusoid fit);
-//! - [`speed`]: the chaser's Z speed profile (eq. 9-10).
+//! - [`speed`]: the chaser's Z speed profile (eq. 9-10);
+//! - [`chase`]: the state machine flying the chase from solved poses to O3 commands.
 
+pub mod chase;
 pub mod plan;
 pub mod predict;
 pub mod speed;
 
+pub use chase::{ChaseParams, Chaser, Command, Stage};
 pub use plan::{
     ChasePlan, ChaserPose, Eq4, Mechanism, Phase, PlanError, foremost_point,
     lower_tangent_elevation, sight_line_clearance,

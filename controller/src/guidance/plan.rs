@@ -404,6 +404,58 @@ impl ChasePlan {
         })
     }
 
+    /// [`Self::new`], then phases 2 and 3 lowered (along +Z1) until the foremost point F
+    /// stays at least `margin_mm` below the real sight lines from `camera_mm` to both rear
+    /// tires, B and C, in 3-D (eq. 4 is a side view through their midpoint D, whose line
+    /// runs a few mm above theirs, so the paper's F hides the bottom of B and C). The
+    /// phase 3 → 4 rise grows by the same amount. Better than the paper: the vision keeps
+    /// whole rear tires until phase 3.
+    pub fn with_clearance(
+        mech: &Mechanism,
+        gear: &GearGeometry,
+        target: &GearPose,
+        camera_mm: DVec3,
+        margin_mm: f64,
+    ) -> Result<Self, PlanError> {
+        let mut plan = Self::new(mech, gear, target)?;
+        if !margin_mm.is_finite() || margin_mm < 0.0 {
+            return Err(PlanError::NonFinite("clearance margin"));
+        }
+        let centres = gear.tire_centres();
+        let mut worst = f64::INFINITY;
+        for phase in [Phase::Raised, Phase::Tilted] {
+            for c in [centres[2], centres[3]] {
+                let clearance = sight_line_clearance(
+                    mech,
+                    &plan.pose(phase),
+                    camera_mm,
+                    target.to_nav(c),
+                    gear.tire_radius_mm,
+                )?;
+                worst = worst.min(clearance);
+            }
+        }
+        let lower = margin_mm - worst;
+        if lower > 0.0 {
+            // The clearance is measured perpendicular to a line rising at about β_C:
+            // lowering by `lower / cos β_C` along Z1 gains `lower`.
+            let dz = lower / plan.eq4.beta_c.cos();
+            for k in [1, 2] {
+                plan.poses[k].position_mm.z += dz;
+            }
+            let start_z = plan.poses[0].position_mm.z;
+            if plan.poses[1].position_mm.z > start_z {
+                return Err(PlanError::Infeasible {
+                    phase: Phase::Raised,
+                    reason: format!(
+                        "keeping F {margin_mm} mm below the sight lines leaves no rise from phase 1"
+                    ),
+                });
+            }
+        }
+        Ok(plan)
+    }
+
     /// Eq. 4's numbers behind this plan.
     pub fn eq4(&self) -> &Eq4 {
         &self.eq4
@@ -649,6 +701,18 @@ mod tests {
             other => panic!("{other}"),
         }
         assert!(p.check_sight_line(&m, &g, &t, DVec3::ZERO, 4.0).is_ok());
+    }
+
+    #[test]
+    fn with_clearance_keeps_both_rear_tires_clear() {
+        let (m, g, t) = (mech(), GearGeometry::default(), target());
+        let p = ChasePlan::with_clearance(&m, &g, &t, DVec3::ZERO, 3.0).unwrap();
+        // Now no overlap at all, and at least 3 mm of clearance (within rounding).
+        assert!(p.check_sight_line(&m, &g, &t, DVec3::ZERO, -2.99).is_ok());
+        let paper = plan();
+        let dz = p.pose(Phase::Raised).position_mm.z - paper.pose(Phase::Raised).position_mm.z;
+        assert!(dz > 0.0 && dz < 10.0, "lowered by {dz} mm");
+        assert_eq!(p.pose(Phase::Docked), paper.pose(Phase::Docked));
     }
 
     #[test]

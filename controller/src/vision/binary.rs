@@ -134,6 +134,11 @@ pub struct Levels {
 
 /// Otsu's threshold of `data` (maximum between-class variance), with the class means.
 pub fn otsu(data: &[u8]) -> Levels {
+    levels_from_histogram(&histogram(data))
+}
+
+/// The grey-level histogram of `data`.
+pub fn histogram(data: &[u8]) -> [u64; 256] {
     // Four interleaved histograms break the store-to-load dependency on equal values.
     let mut h4 = [[0u32; 256]; 4];
     let chunks = data.chunks_exact(4);
@@ -151,7 +156,69 @@ pub fn otsu(data: &[u8]) -> Levels {
     for (i, n) in hist.iter_mut().enumerate() {
         *n = h4.iter().map(|h| h[i] as u64).sum();
     }
-    levels_from_histogram(&hist)
+    hist
+}
+
+/// Three-class Otsu (two thresholds t1 < t2 maximizing the between-class variance): when
+/// the frame holds three distinct populations, tires, something mid-grey (the chaser's
+/// own gripper near the tires, a platform in shade) and the bright ceiling, the
+/// two-class threshold falls between the grey and the bright and makes the grey part of
+/// the tires' class. Returns the levels of the darkest class against the brightest
+/// (threshold t1, dark mean below it, bright mean above t2) when the three class means are
+/// each at least `min_separation` apart and the middle class holds at least 0.5 % of the
+/// pixels; `None` otherwise (two classes describe the frame).
+pub fn three_class_levels(hist: &[u64; 256], min_separation: f64) -> Option<Levels> {
+    let total: u64 = hist.iter().sum();
+    if total == 0 {
+        return None;
+    }
+    // Cumulative counts and sums: class [a, b] has n = N[b+1] − N[a], s = S[b+1] − S[a].
+    let mut cn = [0u64; 257];
+    let mut cs = [0f64; 257];
+    for i in 0..256 {
+        cn[i + 1] = cn[i] + hist[i];
+        cs[i + 1] = cs[i] + i as f64 * hist[i] as f64;
+    }
+    let class = |a: usize, b: usize| -> (u64, f64) { (cn[b + 1] - cn[a], cs[b + 1] - cs[a]) };
+    let mut best = (-1.0f64, 0usize, 0usize);
+    for t1 in 0..254 {
+        let (n0, s0) = class(0, t1);
+        if n0 == 0 {
+            continue;
+        }
+        for t2 in t1 + 1..255 {
+            let (n1, s1) = class(t1 + 1, t2);
+            let (n2, s2) = class(t2 + 1, 255);
+            if n1 == 0 || n2 == 0 {
+                continue;
+            }
+            // Σ n_k m_k² is the between-class variance up to constants.
+            let v = s0 * s0 / n0 as f64 + s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64;
+            if v > best.0 {
+                best = (v, t1, t2);
+            }
+        }
+    }
+    let (_, t1, t2) = best;
+    if best.0 < 0.0 {
+        return None;
+    }
+    let mean = |a: usize, b: usize| {
+        let (n, s) = class(a, b);
+        (n, s / n.max(1) as f64)
+    };
+    let (_, m0) = mean(0, t1);
+    let (n1, m1) = mean(t1 + 1, t2);
+    let (_, m2) = mean(t2 + 1, 255);
+    let distinct =
+        m1 - m0 >= min_separation && m2 - m1 >= min_separation && n1 as f64 >= 0.005 * total as f64;
+    distinct.then(|| Levels {
+        threshold: t1 as u8,
+        dark_mean: m0,
+        bright_mean: m2,
+        min: hist.iter().position(|&n| n > 0).unwrap_or(0) as u8,
+        max: hist.iter().rposition(|&n| n > 0).unwrap_or(0) as u8,
+    })
 }
 
 /// [`otsu`] on a ready histogram.
@@ -277,6 +344,26 @@ mod tests {
             let want = if r == 0 { g.data.clone() } else { naive_close(&g, r) };
             close(&mut g, r, &mut Vec::new());
             prop_assert_eq!(g.data, want);
+        }
+
+        #[test]
+        fn three_class_otsu_keeps_the_darkest_apart(
+            a in 0u8..60, b in 110u8..150, c in 200u8..=255,
+            na in 50u64..500, nb in 50u64..500, nc in 50u64..500,
+        ) {
+            let mut hist = [0u64; 256];
+            hist[a as usize] += na;
+            hist[b as usize] += nb;
+            hist[c as usize] += nc;
+            let l = three_class_levels(&hist, 40.0).expect("three classes");
+            prop_assert!(l.threshold >= a && l.threshold < b);
+            prop_assert!((l.dark_mean - a as f64).abs() < 1e-9);
+            prop_assert!((l.bright_mean - c as f64).abs() < 1e-9);
+            // Two classes only: none.
+            let mut two = [0u64; 256];
+            two[a as usize] += na;
+            two[c as usize] += nc;
+            prop_assert!(three_class_levels(&two, 40.0).is_none());
         }
 
         #[test]

@@ -82,7 +82,16 @@ impl TireDetector {
         }
         binary::decimate_gray(frame, s, &mut self.grid);
         binary::close(&mut self.grid, cfg.closing_radius as usize, &mut self.tmp);
-        let levels = binary::otsu(&self.grid.data);
+        let hist = binary::histogram(&self.grid.data);
+        let two = binary::levels_from_histogram(&hist);
+        // Otsu with a third, mid-grey population (the chaser's gripper beside the tires):
+        // the tires against the brightest class, not the grey with them.
+        let levels = match cfg.threshold {
+            Threshold::Otsu => {
+                binary::three_class_levels(&hist, f64::from(cfg.min_contrast)).unwrap_or(two)
+            }
+            Threshold::Fixed(_) => two,
+        };
         if levels.bright_mean - levels.dark_mean < cfg.min_contrast as f64 {
             return Err(Error::NoContrast {
                 min: levels.min,

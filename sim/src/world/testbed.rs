@@ -269,9 +269,16 @@ impl Testbed {
             }
             None => PlatformPose::HOME,
         };
+        // The chaser's set points (every `controller.command_period_s`, paper II-B) are
+        // interpolated to every physics step by its motion controller: each step's leg
+        // change is clamped to the leg speed over one step.
+        let chaser_rig = RigConfig {
+            command_period_s: scene.controller.map(|_| timing.dt_s),
+            ..config(CHASER_GROUP)
+        };
         let chaser = StewartRig::new_at(
             &chaser_cfg.platform,
-            &config(CHASER_GROUP),
+            &chaser_rig,
             &chaser_mount,
             &chaser_pose,
             &mut world.bodies,
@@ -604,6 +611,16 @@ impl Testbed {
     /// The scene's chaser section this testbed was built from.
     pub fn chaser_config(&self) -> &ChaserConfig {
         &self.chaser_cfg
+    }
+
+    /// The chaser's own estimate of its O3 pose (O1, mm; rotation from home, O1): its six
+    /// leg encoders ([`StewartRig::measured_lengths`]) through the forward kinematics from
+    /// `guess`. This is the chaser's own state, what its controller may use; `None` when
+    /// the forward kinematics does not converge.
+    pub fn chaser_encoder_o3(&self, guess: &PlatformPose) -> Option<(DVec3, DMat3)> {
+        let lengths = self.chaser.measured_lengths(&self.world.bodies);
+        let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
+        Some(crate::check::chaser_o3_of(&self.chaser_cfg, &pose))
     }
 
     /// O3 at the chaser's home pose (O1, mm).

@@ -1,0 +1,645 @@
+//! The chase itself (paper III-A2, IV, V-A): the state machine that turns the poses the
+//! vision solves into a commanded pose of the gripper frame O3 every command period.
+//!
+//! It sees only what the real controller sees: solved poses (with the time their frame
+//! was taken, delivered when the solve finishes) and its own commands. Per measurement
+//! (every T_s) it re-plans:
+//!
+//! 1. the predictor takes the pose at the frame's time; the target is predicted Δt_i ahead
+//!    of now (eq. 6; Δt_0 = T_s), all six components with the same filter;
+//! 2. eq. 4 plans the four phases for that predicted pose ([`ChasePlan`]);
+//! 3. eq. 9-10: a quadratic Z profile from the chaser's own (z, v) to the phase-3 height,
+//!    arriving at the scene's phase-3 speed: T = 2S/(v0 + v_a). Eq. 8: Δt_{i+1} = T; when
+//!    T ≥ T_s the profile is followed until the next measurement (chase on, Δt = T_s),
+//!    when T < T_s the catch happens at the end of this profile;
+//! 4. X, Y and pitch follow the plan as Z climbs: phase 1 → 2 straight up under the
+//!    predicted O2, phase 2 → 3 from the raised to the tilted pose in proportion to the
+//!    height gained;
+//! 5. the catch (phase 3 → 4, blind: the mechanism now hides the rear tires): from the
+//!    phase-3 pose to the docking pose predicted for the end of the move, in a short cubic
+//!    move (no speed control, as the paper), then the lock.
+//!
+//! A frame whose vision fails gives no measurement: the profile in force continues (the
+//! predictor still predicts), and a gap longer than the lost-target timeout stops the
+//! chase ([`Stage::Lost`]): the chaser holds its last command. Nothing here produces a NaN
+//! command: non-finite inputs are refused and the last good command is held.
+
+use glam::DVec3;
+
+use super::plan::{ChasePlan, ChaserPose, Mechanism, Phase, PlanError};
+use super::predict::{PosePredictor, PredictorKind, UpdateOutcome};
+use super::speed::{ZProfile, ZState};
+use crate::gear::{GearGeometry, GearPose};
+
+/// How far above the planned phase-3 height a chasing command may go, mm (a prediction
+/// that moves between re-plans may leave the profile just above it).
+pub const PHASE3_MARGIN_MM: f64 = 2.0;
+
+/// The chase's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChaseParams {
+    /// The mechanism (eq. 4).
+    pub mechanism: Mechanism,
+    /// The gear.
+    pub gear: GearGeometry,
+    /// T_s, s.
+    pub pose_period_s: f64,
+    /// Arrival speed at phase 3, mm/s (eq. 9-10; paper 20).
+    pub phase3_speed_mm_s: f64,
+    /// Mean speed of the final move from phase 3 to 4, mm/s.
+    pub final_speed_mm_s: f64,
+    /// Hold the docking pose this long before locking, s.
+    pub settle_s: f64,
+    /// No pose for longer than this during the chase: lost, s.
+    pub lost_timeout_s: f64,
+    /// How far the foremost point stays below the sight lines to the rear tires during
+    /// phases 2-3, mm ([`ChasePlan::with_clearance`]; 0 is the paper's plan).
+    pub clearance_mm: f64,
+    /// The predictor (`Off` chases the last measurement: the paper's track 1).
+    pub predictor: PredictorKind,
+    /// The chaser's pose at the start (its own state: phase 1).
+    pub start: ChaserPose,
+}
+
+/// Where the chase stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stage {
+    /// Holding the start until the predictor has enough poses.
+    Waiting,
+    /// Phases 1 → 3 under speed control.
+    Chasing,
+    /// Phase 3 → 4: the final move, from `from` at `t0_s` to `to`, `duration_s` long.
+    Catching {
+        /// Start of the move, s.
+        t0_s: f64,
+        /// Its length, s.
+        duration_s: f64,
+        /// Pose at its start.
+        from: ChaserPose,
+        /// Z1 velocity at its start, mm/s.
+        v0_mm_s: f64,
+        /// The docking pose it ends at.
+        to: ChaserPose,
+    },
+    /// At the docking pose: lock at `lock_at_s`.
+    Docking {
+        /// The docking pose.
+        at: ChaserPose,
+        /// When to lock, s.
+        lock_at_s: f64,
+    },
+    /// No pose for too long: holding.
+    Lost,
+    /// Plan infeasible for the predicted pose: holding.
+    Infeasible,
+}
+
+/// One command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// The pose of O3 to command.
+    pub pose: ChaserPose,
+    /// The phase reached (1-4; 0 while waiting).
+    pub phase: u8,
+    /// Lock now (all three tires should sit in their cradles).
+    pub lock: bool,
+}
+
+/// The chase state machine.
+#[derive(Debug, Clone)]
+pub struct Chaser {
+    p: ChaseParams,
+    predictor: PosePredictor,
+    stage: Stage,
+    /// Measurements accepted.
+    accepted: usize,
+    /// When the last measurement with a pose arrived, s.
+    last_pose_arrival_s: Option<f64>,
+    /// A new measurement arrived since the last plan.
+    fresh: bool,
+    /// The Z profile in force and its start time.
+    profile: Option<(f64, ZProfile)>,
+    /// The plan in force.
+    plan: Option<ChasePlan>,
+    /// Δt_i, the prediction horizon, s.
+    horizon_s: f64,
+    /// The catch happens at the end of the profile in force.
+    catch_at_end: bool,
+    /// The last command.
+    last: Command,
+    /// The last error of the planner, for the record.
+    last_plan_error: Option<PlanError>,
+    /// The chaser's own pose, from its leg encoders.
+    own: Option<ChaserPose>,
+    /// The predicted target the plan in force was made for.
+    aim: Option<GearPose>,
+}
+
+/// The docking pose counts as reached when the chaser's own pose is this close, mm.
+pub const ARRIVED_MM: f64 = 0.5;
+/// And this close in attitude, degrees.
+pub const ARRIVED_DEG: f64 = 0.1;
+/// Lever arm that turns an attitude change into leg travel for the final move's length,
+/// mm (about the platform's top joint radius).
+pub const ATTITUDE_LEVER_MM: f64 = 180.0;
+
+impl Chaser {
+    /// A chase from `params.start`, waiting for poses.
+    pub fn new(params: ChaseParams) -> Self {
+        Self {
+            predictor: PosePredictor::new(params.predictor),
+            stage: Stage::Waiting,
+            accepted: 0,
+            last_pose_arrival_s: None,
+            fresh: false,
+            profile: None,
+            plan: None,
+            horizon_s: params.pose_period_s,
+            catch_at_end: false,
+            last: Command {
+                pose: params.start,
+                phase: 0,
+                lock: false,
+            },
+            last_plan_error: None,
+            own: None,
+            aim: None,
+            p: params,
+        }
+    }
+
+    /// The predictor (its newest measurement and predictions).
+    pub fn predictor(&self) -> &PosePredictor {
+        &self.predictor
+    }
+
+    /// The stage.
+    pub fn stage(&self) -> Stage {
+        self.stage
+    }
+
+    /// The planner's last refusal, if any.
+    pub fn last_plan_error(&self) -> Option<&PlanError> {
+        self.last_plan_error.as_ref()
+    }
+
+    /// A solve finished at `now_s` for a frame taken at `taken_at_s`: its pose, or `None`
+    /// when the vision found no gear. Returns what the predictor did with it.
+    pub fn measurement(
+        &mut self,
+        now_s: f64,
+        taken_at_s: f64,
+        pose: Option<&GearPose>,
+    ) -> Option<UpdateOutcome> {
+        let pose = pose?;
+        let r = self.predictor.update(taken_at_s, pose);
+        if r == UpdateOutcome::Accepted {
+            self.accepted += 1;
+            self.last_pose_arrival_s = Some(now_s);
+            self.fresh = true;
+        }
+        Some(r)
+    }
+
+    /// The chaser's own pose now, from its leg encoders (its own state, not the world's).
+    pub fn own_pose(&mut self, pose: Option<ChaserPose>) {
+        self.own = pose.filter(ChaserPose::is_finite);
+    }
+
+    /// The command at `t_s` (called every command period).
+    pub fn step(&mut self, t_s: f64) -> Command {
+        if !t_s.is_finite() {
+            return self.last;
+        }
+        let needed = match self.p.predictor {
+            PredictorKind::Off => 1,
+            _ => 2,
+        };
+        // Lost: no pose for too long before the blind final move.
+        if matches!(self.stage, Stage::Waiting | Stage::Chasing) {
+            let since = self.last_pose_arrival_s.map_or(t_s, |a| t_s - a).max(0.0);
+            if since > self.p.lost_timeout_s {
+                self.stage = Stage::Lost;
+            }
+        }
+        let cmd = match self.stage {
+            Stage::Waiting => {
+                if self.accepted >= needed {
+                    self.stage = Stage::Chasing;
+                    self.profile = None;
+                    return self.step(t_s);
+                }
+                self.last
+            }
+            Stage::Chasing => self.chase(t_s),
+            Stage::Catching {
+                t0_s,
+                duration_s,
+                from,
+                v0_mm_s,
+                to,
+            } => {
+                // The end of the move follows the predicted target (blind from here on).
+                let to = self
+                    .predictor
+                    .predict(t0_s + duration_s)
+                    .and_then(|g| {
+                        ChasePlan::with_clearance(
+                            &self.p.mechanism,
+                            &self.p.gear,
+                            &g,
+                            DVec3::ZERO,
+                            self.p.clearance_mm,
+                        )
+                        .ok()
+                    })
+                    .map_or(to, |pl| pl.pose(Phase::Docked));
+                let s = ((t_s - t0_s) / duration_s).clamp(0.0, 1.0);
+                let pose = final_move(&from, &to, v0_mm_s, duration_s, s);
+                if s >= 1.0 {
+                    self.stage = Stage::Docking {
+                        at: to,
+                        lock_at_s: t_s + self.p.settle_s,
+                    };
+                }
+                Command {
+                    pose,
+                    phase: 3,
+                    lock: false,
+                }
+            }
+            Stage::Docking { at, lock_at_s } => {
+                // Track the docking pose of the predicted target until the lock.
+                let at = self
+                    .predictor
+                    .predict(t_s)
+                    .and_then(|g| {
+                        ChasePlan::with_clearance(
+                            &self.p.mechanism,
+                            &self.p.gear,
+                            &g,
+                            DVec3::ZERO,
+                            self.p.clearance_mm,
+                        )
+                        .ok()
+                    })
+                    .map_or(at, |pl| pl.pose(Phase::Docked));
+                self.stage = Stage::Docking { at, lock_at_s };
+                // Lock once the chaser's own encoders say it is there (or after the
+                // longest settle): the platform lags its commands.
+                let arrived = self.own.is_some_and(|o| {
+                    (o.position_mm - at.position_mm).length() < ARRIVED_MM
+                        && (o.roll_deg - at.roll_deg).abs() < ARRIVED_DEG
+                        && (o.pitch_deg - at.pitch_deg).abs() < ARRIVED_DEG
+                        && (o.yaw_deg - at.yaw_deg).abs() < ARRIVED_DEG
+                });
+                Command {
+                    pose: at,
+                    phase: 4,
+                    lock: arrived || t_s >= lock_at_s,
+                }
+            }
+            Stage::Lost | Stage::Infeasible => Command {
+                lock: false,
+                ..self.last
+            },
+        };
+        if cmd.pose.is_finite() {
+            self.last = cmd;
+        }
+        self.last
+    }
+
+    /// Phases 1 → 3.
+    fn chase(&mut self, t_s: f64) -> Command {
+        let own = match self.profile {
+            // Past its end a profile holds its goal (the commands stop there).
+            Some((t0, prof)) if t_s - t0 >= prof.duration_s => ZState {
+                z_mm: prof.position(prof.duration_s),
+                v_mm_s: 0.0,
+            },
+            Some((t0, prof)) => prof.state_at(t_s - t0),
+            None => ZState {
+                z_mm: self.last.pose.position_mm.z,
+                v_mm_s: 0.0,
+            },
+        };
+        if self.fresh || self.profile.is_none() {
+            self.fresh = false;
+            self.replan(t_s, own);
+        }
+        let (Some((t0, prof)), Some(plan)) = (self.profile, self.plan) else {
+            return self.last;
+        };
+        let tau = t_s - t0;
+        if self.catch_at_end && tau >= prof.duration_s {
+            // Phase 3 reached: the final move to the docking pose predicted for its end.
+            let from = self.pose_on_plan(&plan, prof.position(prof.duration_s));
+            let dock_now = plan.pose(Phase::Docked);
+            let rise = (from.position_mm - dock_now.position_mm).length();
+            let turn = [
+                from.roll_deg - dock_now.roll_deg,
+                from.pitch_deg - dock_now.pitch_deg,
+                from.yaw_deg - dock_now.yaw_deg,
+            ]
+            .iter()
+            .map(|d| d.abs().to_radians() * ATTITUDE_LEVER_MM)
+            .fold(0.0, f64::max);
+            let duration = ((rise + turn) / self.p.final_speed_mm_s).max(0.05);
+            let end = t_s + duration;
+            let to = self
+                .predictor
+                .predict(end)
+                .and_then(|g| {
+                    ChasePlan::with_clearance(
+                        &self.p.mechanism,
+                        &self.p.gear,
+                        &g,
+                        DVec3::ZERO,
+                        self.p.clearance_mm,
+                    )
+                    .ok()
+                })
+                .map_or(dock_now, |pl| pl.pose(Phase::Docked));
+            self.stage = Stage::Catching {
+                t0_s: t_s,
+                duration_s: duration,
+                from,
+                v0_mm_s: prof.velocity(prof.duration_s),
+                to,
+            };
+            return self.step(t_s);
+        }
+        // Never above the phase-3 height while chasing (it would put F in the sight line
+        // and the gripper into the tires): Z1 points down.
+        let z3 = plan.pose(Phase::Tilted).position_mm.z;
+        let z = prof
+            .position(tau.min(prof.duration_s))
+            .max(z3 - PHASE3_MARGIN_MM);
+        let pose = self.pose_on_plan(&plan, z);
+        let phase = phase_of(&plan, z);
+        Command {
+            pose,
+            phase,
+            lock: false,
+        }
+    }
+
+    /// Re-plans at `t_s` from the chaser's own Z state.
+    fn replan(&mut self, t_s: f64, own: ZState) {
+        let Some(predicted) = self.predictor.predict(t_s + self.horizon_s) else {
+            return;
+        };
+        let plan = match ChasePlan::with_clearance(
+            &self.p.mechanism,
+            &self.p.gear,
+            &predicted,
+            DVec3::ZERO,
+            self.p.clearance_mm,
+        ) {
+            Ok(p) => p,
+            Err(e) => {
+                self.last_plan_error = Some(e);
+                if self.plan.is_none() {
+                    self.stage = Stage::Infeasible;
+                }
+                return;
+            }
+        };
+        let goal = plan.pose(Phase::Tilted).position_mm.z;
+        let ts = self.p.pose_period_s;
+        let away = (goal - own.z_mm) * own.v_mm_s < 0.0;
+        let arrival = if away {
+            None
+        } else {
+            ZProfile::to_arrival(own, goal, self.p.phase3_speed_mm_s).ok()
+        };
+        let (prof, catch) = match arrival {
+            // Eq. 8: Δt_{i+1} = the time to reach the goal; below T_s the catch comes at
+            // the end of this profile.
+            Some(prof) => (prof, prof.duration_s < ts),
+            // The goal moved behind the chaser's motion (no arrival at the phase-3 speed):
+            // turn back and reach it in one period, no catch yet.
+            None => match ZProfile::reach_in(own, goal, ts) {
+                Ok(prof) => (prof, false),
+                Err(_) => return,
+            },
+        };
+        self.plan = Some(plan);
+        self.aim = Some(predicted);
+        self.profile = Some((t_s, prof));
+        self.catch_at_end = catch;
+        self.horizon_s = prof.duration_s.min(ts).max(0.0);
+    }
+
+    /// The plan's pose at height `z` between phases 1 and 3.
+    fn pose_on_plan(&self, plan: &ChasePlan, z: f64) -> ChaserPose {
+        let [p1, p2, p3] = [Phase::Start, Phase::Raised, Phase::Tilted].map(|ph| plan.pose(ph));
+        let (z1, z2, z3) = (p1.position_mm.z, p2.position_mm.z, p3.position_mm.z);
+        let (a, b, f) = if (z - z2) * (z1 - z2) >= 0.0 {
+            // Between 1 and 2 (or below 1): straight up, level.
+            (p1, p1, 0.0)
+        } else {
+            let f = if (z2 - z3).abs() > 1e-9 {
+                ((z2 - z) / (z2 - z3)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            (p2, p3, f)
+        };
+        let lerp = |x: f64, y: f64| x + (y - x) * f;
+        // Roll and yaw follow the predicted gear all along (Fig. 20: the chaser follows
+        // the compound motion), so the final move has only the tilt left to undo; pitch
+        // is the plan's (the tilt keeps F under the sight line).
+        let (roll, yaw) = self.aim.map_or((0.0, 0.0), |g| (g.roll_deg, g.yaw_deg));
+        ChaserPose {
+            position_mm: DVec3::new(
+                lerp(a.position_mm.x, b.position_mm.x),
+                lerp(a.position_mm.y, b.position_mm.y),
+                z,
+            ),
+            roll_deg: lerp(a.roll_deg, b.roll_deg) + roll,
+            pitch_deg: lerp(a.pitch_deg, b.pitch_deg),
+            yaw_deg: lerp(a.yaw_deg, b.yaw_deg) + yaw,
+        }
+    }
+}
+
+/// Which phase a height is in: 1 below phase 2's height, 2 between 2 and 3, 3 at 3.
+fn phase_of(plan: &ChasePlan, z: f64) -> u8 {
+    let z2 = plan.pose(Phase::Raised).position_mm.z;
+    let z3 = plan.pose(Phase::Tilted).position_mm.z;
+    // Z1 points down: climbing lowers z.
+    if z > z2 {
+        1
+    } else if z > z3 + 0.5 {
+        2
+    } else {
+        3
+    }
+}
+
+/// Fraction of the final move by which the attitude and the horizontal position are done:
+/// the gripper levels (its far end, raised by the phase-3 tilt, comes down) and centres
+/// under the tires before the last of the climb, so its rear cradles never meet the rear
+/// tires first.
+pub const ALIGN_FIRST: f64 = 0.6;
+
+/// The final move at fraction `s` ∈ [0, 1]: Z a cubic Hermite from (z0, v0) to (z1, 0),
+/// the other components a smoothstep finished at [`ALIGN_FIRST`].
+fn final_move(from: &ChaserPose, to: &ChaserPose, v0: f64, duration_s: f64, s: f64) -> ChaserPose {
+    let a = (s / ALIGN_FIRST).min(1.0);
+    let h = a * a * (3.0 - 2.0 * a);
+    let lerp = |a: f64, b: f64| a + (b - a) * h;
+    let (z0, z1) = (from.position_mm.z, to.position_mm.z);
+    // Hermite basis: h00 z0 + h10 (v0 T) + h01 z1 + h11 (0).
+    let (s2, s3) = (s * s, s * s * s);
+    let z = (2.0 * s3 - 3.0 * s2 + 1.0) * z0
+        + (s3 - 2.0 * s2 + s) * v0 * duration_s
+        + (-2.0 * s3 + 3.0 * s2) * z1;
+    ChaserPose {
+        position_mm: DVec3::new(
+            lerp(from.position_mm.x, to.position_mm.x),
+            lerp(from.position_mm.y, to.position_mm.y),
+            z,
+        ),
+        roll_deg: lerp(from.roll_deg, to.roll_deg),
+        pitch_deg: lerp(from.pitch_deg, to.pitch_deg),
+        yaw_deg: lerp(from.yaw_deg, to.yaw_deg),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mech() -> Mechanism {
+        let (fx, fz) = (190.0f64, 60.0f64);
+        Mechanism {
+            l_c0_mm: 400.0 - fx,
+            h_c_mm: fz,
+            a_c_mm: fx.hypot(fz),
+            beta0: fz.atan2(fx),
+            h_t_mm: 85.0,
+            h_ct_mm: 111.2,
+        }
+    }
+
+    fn params(predictor: PredictorKind) -> ChaseParams {
+        let m = mech();
+        ChaseParams {
+            mechanism: m,
+            gear: GearGeometry::default(),
+            pose_period_s: 0.26,
+            phase3_speed_mm_s: 20.0,
+            final_speed_mm_s: 50.0,
+            settle_s: 0.05,
+            lost_timeout_s: 1.0,
+            clearance_mm: 3.0,
+            predictor,
+            start: ChaserPose {
+                position_mm: DVec3::new(400.0, 0.0, -111.2 + m.h_ct_mm + m.h_c_mm),
+                ..ChaserPose::default()
+            },
+        }
+    }
+
+    fn target(t: f64) -> GearPose {
+        let w = std::f64::consts::TAU * 0.15;
+        GearPose {
+            position_mm: DVec3::new(
+                400.0,
+                0.0,
+                -111.2 - 19.0 * (w * t + std::f64::consts::PI).sin(),
+            ),
+            ..GearPose::default()
+        }
+    }
+
+    /// Flies the chase against the paper's sinusoid with perfect poses (latency 0.26 s),
+    /// commands every 0.04 s; returns the command at the lock and its time.
+    fn fly(kind: PredictorKind) -> Option<(f64, ChaserPose)> {
+        let mut c = Chaser::new(params(kind));
+        let (ts, lat, dt) = (0.26, 0.26, 0.04);
+        let mut next_frame = 0.0;
+        let mut pending: Vec<(f64, f64)> = Vec::new();
+        let mut t = 0.0;
+        while t < 30.0 {
+            while next_frame <= t + 1e-9 {
+                pending.push((next_frame, next_frame + lat));
+                next_frame += ts;
+            }
+            pending.retain(|&(taken, ready)| {
+                if ready <= t + 1e-9 {
+                    c.measurement(t, taken, Some(&target(taken)));
+                    false
+                } else {
+                    true
+                }
+            });
+            let cmd = c.step(t);
+            assert!(cmd.pose.is_finite());
+            if cmd.lock {
+                return Some((t, cmd.pose));
+            }
+            t += dt;
+        }
+        None
+    }
+
+    #[test]
+    fn with_prediction_the_lock_is_within_the_tolerance() {
+        for kind in [
+            PredictorKind::Linear,
+            PredictorKind::Sinusoid(Default::default()),
+        ] {
+            let (t, pose) = fly(kind).expect("locks");
+            let want = target(t).position_mm.z + mech().h_t_mm;
+            let err = (pose.position_mm.z - want).abs();
+            eprintln!("{kind:?}: lock at {t:.2} s, Z error {err:.2} mm");
+            assert!(err < 4.0, "{kind:?}: {err} mm");
+        }
+    }
+
+    #[test]
+    fn without_prediction_the_chaser_aims_at_the_last_measurement() {
+        // Track 1 of Fig. 16: the goal is the stale pose; how far that lands from the
+        // moving target is measured by the closed-loop episodes (sim), not asserted here.
+        let mut c = Chaser::new(params(PredictorKind::Off));
+        c.measurement(0.26, 0.0, Some(&target(0.0)));
+        let cmd = c.step(0.3);
+        assert_eq!(c.stage(), Stage::Chasing);
+        let plan = ChasePlan::new(&mech(), &GearGeometry::default(), &target(0.0)).unwrap();
+        assert!(cmd.pose.position_mm.z <= plan.pose(Phase::Start).position_mm.z + 1e-9);
+        let later = c.predictor().predict(5.0).unwrap();
+        assert_eq!(later.position_mm, target(0.0).position_mm);
+    }
+
+    #[test]
+    fn no_poses_means_lost_and_a_held_finite_command() {
+        let mut c = Chaser::new(params(PredictorKind::Linear));
+        c.measurement(0.26, 0.0, Some(&target(0.0)));
+        c.measurement(0.52, 0.26, Some(&target(0.26)));
+        let mut t = 0.52;
+        let mut last = c.step(t);
+        while t < 3.0 {
+            t += 0.04;
+            last = c.step(t);
+            assert!(last.pose.is_finite());
+        }
+        assert_eq!(c.stage(), Stage::Lost);
+        assert!(!last.lock);
+        // A NaN pose is refused.
+        assert_eq!(
+            c.measurement(
+                3.0,
+                2.9,
+                Some(&GearPose {
+                    position_mm: DVec3::NAN,
+                    ..GearPose::default()
+                })
+            ),
+            Some(UpdateOutcome::NonFinite)
+        );
+    }
+}

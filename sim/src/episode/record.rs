@@ -1,0 +1,161 @@
+//! What one docking episode records: its outcome and metrics (`episode.json`), one row per
+//! command period (`trajectory.csv`), one entry per camera frame, and the prediction
+//! error at each measurement (paper Fig. 19).
+
+use controller::gear::GearPose;
+use serde::Serialize;
+
+use crate::world::contacts::ContactEvent;
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// All three tires locked within tolerance, no undesired collision before.
+    Docked,
+    /// An undesired collision (the gear or the target platform against the chaser's
+    /// gripper, mechanism or platform) before the lock.
+    Collided,
+    /// The lock was attempted with a tire outside its capture zone.
+    Missed,
+    /// No pose for longer than the scene's `lost_target_timeout_s` during the chase.
+    LostTarget,
+    /// The episode's duration ran out.
+    Timeout,
+}
+
+impl Outcome {
+    /// The snake_case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Docked => "docked",
+            Self::Collided => "collided",
+            Self::Missed => "missed",
+            Self::LostTarget => "lost_target",
+            Self::Timeout => "timeout",
+        }
+    }
+}
+
+/// A pose as six numbers for the JSON and CSV outputs: x, y, z (mm, O1), roll, pitch,
+/// yaw (degrees).
+pub type Pose6 = [f64; 6];
+
+/// The six numbers of a gear pose.
+pub fn pose6(p: &GearPose) -> Pose6 {
+    [
+        p.position_mm.x,
+        p.position_mm.y,
+        p.position_mm.z,
+        p.roll_deg,
+        p.pitch_deg,
+        p.yaw_deg,
+    ]
+}
+
+/// One row per command period.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sample {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// The gear's true pose (ground truth, for the record only).
+    pub target_true: Pose6,
+    /// The latest pose the controller has received (measured by vision), if any.
+    pub target_measured: Option<Pose6>,
+    /// The controller's prediction of the gear at this time, if any.
+    pub target_predicted: Option<Pose6>,
+    /// The gripper's O3 true pose (ground truth; angles as the gear's).
+    pub chaser_true: Pose6,
+    /// The pose of O3 the controller commanded.
+    pub chaser_commanded: Pose6,
+    /// The chase phase the controller is in (1-4; 0 waiting for its first poses).
+    pub phase: u8,
+}
+
+/// One camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameRecord {
+    /// When it was taken, s.
+    pub t_s: f64,
+    /// Tire blobs the vision found (0-4; the merged front pair counts as two).
+    pub tires_found: usize,
+    /// Whether a pose came out of it.
+    pub located: bool,
+    /// Why not, when it did not.
+    pub error: Option<String>,
+    /// The keypoints A, B, C found, pixels.
+    pub keypoints_px: Option<[[f64; 2]; 3]>,
+}
+
+/// The prediction error at one measurement (Fig. 19): what the controller had predicted
+/// for the measurement's time, before it arrived, against what it measured and the truth.
+/// Recorded while the prediction steers the chaser (chasing, catching, docking).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PredictionCheck {
+    /// The measurement's time (when the frame was taken), s.
+    pub t_s: f64,
+    /// Predicted Z for that time, mm.
+    pub predicted_z_mm: f64,
+    /// Measured Z, mm.
+    pub measured_z_mm: f64,
+    /// True Z at that time, mm.
+    pub true_z_mm: f64,
+}
+
+/// The episode's figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Each keypoint's (A, B, C) distance from its capture zone's centre at the lock
+    /// attempt, mm.
+    pub docking_errors_mm: Option<[f64; 3]>,
+    /// The largest of them, mm.
+    pub docking_error_mm: Option<f64>,
+    /// Time of the lock, s.
+    pub time_to_dock_s: Option<f64>,
+    /// Peak magnitude of the commanded O3 acceleration over the chase, mm/s².
+    pub peak_commanded_accel_mm_s2: f64,
+    /// Peak magnitude of the true O3 acceleration (0.04 s differences), mm/s².
+    pub peak_accel_mm_s2: f64,
+    /// Largest |predicted − measured| Z over the measurements (Fig. 19), mm.
+    pub max_prediction_error_mm: Option<f64>,
+    /// Largest |predicted − true| Z over the measurements, mm.
+    pub max_prediction_error_true_mm: Option<f64>,
+    /// Frames taken and frames located.
+    pub frames: usize,
+    /// Frames that gave a pose.
+    pub frames_located: usize,
+    /// The undesired collisions, in order.
+    pub collisions: Vec<ContactEvent>,
+}
+
+/// A camera frame kept for the contact sheet: time, frame, keypoints found.
+pub type KeptFrame = (f64, image::RgbaImage, Option<[[f64; 2]; 3]>);
+
+/// Everything one episode produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeRecord {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Why, in words.
+    pub reason: String,
+    /// Simulated time at the end, s.
+    pub end_s: f64,
+    /// The figures.
+    pub metrics: Metrics,
+    /// The settings used (scene name, seed, prediction, predictor, T_s, latency...).
+    pub settings: serde_json::Value,
+    /// Wall time of the episode, s.
+    pub wall_s: f64,
+    /// One row per command period.
+    #[serde(skip)]
+    pub samples: Vec<Sample>,
+    /// One entry per frame.
+    #[serde(skip)]
+    pub frames: Vec<FrameRecord>,
+    /// One entry per measurement.
+    #[serde(skip)]
+    pub predictions: Vec<PredictionCheck>,
+    /// Camera frames kept for the contact sheet.
+    #[serde(skip)]
+    pub kept_frames: Vec<KeptFrame>,
+}

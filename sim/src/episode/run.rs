@@ -1,0 +1,478 @@
+//! The episode loop: physics at its step, a camera frame every T_s whose pose reaches the
+//! controller a solve latency later, a command every command period, and the score from
+//! the world's contact events and the lock.
+//!
+//! What the controller gets: rendered frames (through [`controller::Locator`]) and its own
+//! commands. What it never gets: the testbed's bodies. The record keeps the ground truth
+//! beside the controller's view, for the plots and the metrics only.
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use controller::Locator;
+use controller::gear::GearPose;
+use controller::guidance::{ChaseParams, Chaser, ChaserPose, Stage};
+use controller::vision::Frame;
+use glam::{DMat3, DVec3, EulerRot};
+use serde_json::json;
+
+use super::record::{
+    EpisodeRecord, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample, pose6,
+};
+use crate::check::{CheckError, check};
+use crate::frames::{FrameSource, ViewKind};
+use crate::render::RenderError;
+use crate::scene::{Predictor, Scene};
+use crate::world::contacts::ContactKind;
+use crate::world::testbed::{LockResult, Testbed, TestbedError};
+
+/// Longest wait at the docking pose for the chaser's encoders to agree before the lock, s.
+pub const SETTLE_S: f64 = 0.5;
+
+/// Frames kept for the contact sheet.
+pub const KEPT_FRAMES: usize = 12;
+
+/// What to change from the scene for one run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodeOptions {
+    /// Prediction on (the scene's predictor, or linear when the scene says off) or off.
+    pub prediction: Option<bool>,
+    /// The seed of the target's perturbation and the pixel noise (the scene's otherwise).
+    pub seed: Option<u64>,
+    /// Keep up to [`KEPT_FRAMES`] camera frames for a contact sheet.
+    pub keep_frames: bool,
+}
+
+/// Why an episode could not run (its outcome, whatever it is, is not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum EpisodeError {
+    /// The scene's geometry or plan is refused up front.
+    #[error(transparent)]
+    Check(#[from] CheckError),
+    /// The testbed could not be built.
+    #[error(transparent)]
+    Testbed(#[from] TestbedError),
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// A section is missing.
+    #[error("the scene has no `{0}` section")]
+    Missing(&'static str),
+    /// The controller could not be set up.
+    #[error("controller: {0}")]
+    Controller(String),
+}
+
+/// Runs one episode of `scene` with a fresh renderer.
+pub fn run_episode(scene: &Scene, opts: &EpisodeOptions) -> Result<EpisodeRecord, EpisodeError> {
+    let mut source = FrameSource::new(scene, ViewKind::Camera)?;
+    run_episode_with(scene, opts, &mut source)
+}
+
+fn chaser_pose6(o3: DVec3, r: DMat3) -> Pose6 {
+    let (yaw, pitch, roll) = glam::DQuat::from_mat3(&r).to_euler(EulerRot::ZYX);
+    [
+        o3.x,
+        o3.y,
+        o3.z,
+        roll.to_degrees(),
+        pitch.to_degrees(),
+        yaw.to_degrees(),
+    ]
+}
+
+fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
+    let l = |x: f64, y: f64| x + (y - x) * f;
+    ChaserPose {
+        position_mm: a.position_mm.lerp(b.position_mm, f),
+        roll_deg: l(a.roll_deg, b.roll_deg),
+        pitch_deg: l(a.pitch_deg, b.pitch_deg),
+        yaw_deg: l(a.yaw_deg, b.yaw_deg),
+    }
+}
+
+fn chaser_cmd6(p: &ChaserPose) -> Pose6 {
+    [
+        p.position_mm.x,
+        p.position_mm.y,
+        p.position_mm.z,
+        p.roll_deg,
+        p.pitch_deg,
+        p.yaw_deg,
+    ]
+}
+
+/// A frame's pose, waiting out the solve latency.
+struct Pending {
+    taken_s: f64,
+    ready_s: f64,
+    pose: Option<GearPose>,
+    true_z: f64,
+}
+
+/// Runs one episode of `scene`, rendering with `source` (built for `scene`'s camera).
+pub fn run_episode_with(
+    scene: &Scene,
+    opts: &EpisodeOptions,
+    source: &mut FrameSource,
+) -> Result<EpisodeRecord, EpisodeError> {
+    let started = Instant::now();
+    let mut scene = scene.clone();
+    if let Some(seed) = opts.seed
+        && let Some(e) = scene.episode.as_mut()
+    {
+        e.seed = seed;
+    }
+    check(&scene)?;
+    let ctl = scene
+        .controller
+        .ok_or(EpisodeError::Missing("controller"))?;
+    let episode = scene.episode.ok_or(EpisodeError::Missing("episode"))?;
+    let chaser_cfg = scene
+        .chaser
+        .clone()
+        .ok_or(EpisodeError::Missing("chaser"))?;
+    let target_cfg = scene
+        .target
+        .clone()
+        .ok_or(EpisodeError::Missing("target"))?;
+    let predictor = match opts.prediction {
+        None => ctl.predictor,
+        Some(false) => Predictor::Off,
+        Some(true) if ctl.predictor == Predictor::Off => Predictor::Linear,
+        Some(true) => ctl.predictor,
+    };
+    let mut tb = Testbed::new(&scene)?;
+    let mut locator = Locator::new(scene.camera, scene.gear, scene.vision, scene.pose)
+        .map_err(|e| EpisodeError::Controller(e.to_string()))?;
+    let mut chaser = Chaser::new(ChaseParams {
+        mechanism: chaser_cfg.mechanism.to_guidance(),
+        gear: scene.gear,
+        pose_period_s: ctl.pose_period_s,
+        phase3_speed_mm_s: ctl.phase3_speed_mm_s,
+        final_speed_mm_s: ctl.final_speed_mm_s,
+        settle_s: SETTLE_S,
+        lost_timeout_s: ctl.lost_target_timeout_s,
+        clearance_mm: crate::check::PLAN_CLEARANCE_MM,
+        predictor: predictor.kind(),
+        start: ChaserPose {
+            position_mm: tb.home_o3(),
+            ..ChaserPose::default()
+        },
+    });
+    let motion = target_cfg.motion.realize(episode.seed);
+    let rest = target_cfg.rest_pose();
+    let dt = tb.timing().dt_s;
+    let n_steps = (episode.duration_s / dt).round() as u64;
+    let frame_every = (ctl.pose_period_s / dt).round().max(1.0) as u64;
+    let command_every = (ctl.command_period_s / dt).round().max(1.0) as u64;
+    let keep_every = ((episode.duration_s / ctl.pose_period_s) / KEPT_FRAMES as f64)
+        .ceil()
+        .max(1.0) as usize;
+
+    let mut samples = Vec::with_capacity((n_steps / command_every) as usize + 1);
+    let mut frames = Vec::new();
+    let mut predictions = Vec::new();
+    let mut kept = Vec::new();
+    let mut pending: VecDeque<Pending> = VecDeque::new();
+    let mut collisions = Vec::new();
+    let mut outcome: Option<(Outcome, String)> = None;
+    let mut docking_errors = None;
+    let mut time_to_dock = None;
+    let mut last_measured: Option<GearPose> = None;
+    let mut previous_pose: Option<GearPose> = None;
+    let mut command_rejections = 0usize;
+    let mut commands_clamped = 0usize;
+    let mut own_guess = crate::world::stewart::PlatformPose::HOME;
+    let start_pose = ChaserPose {
+        position_mm: tb.home_o3(),
+        ..ChaserPose::default()
+    };
+    let (mut set_from, mut set_to, mut set_step) = (start_pose, start_pose, 0u64);
+
+    for step in 0..n_steps {
+        let t = tb.time_s();
+        // A frame every T_s of the world as it is now.
+        if step % frame_every == 0 {
+            let k = frames.len() as u64;
+            let img = source.frame(&tb, episode.seed.wrapping_mul(1_000_003).wrapping_add(k))?;
+            let truth = tb.gear_pose();
+            let result = locator.locate(&Frame::from_rgba(&img), previous_pose.as_ref());
+            let (pose, rec) = match result {
+                Ok(loc) => {
+                    let kp = loc.keypoints_px.map(|p| [p.x, p.y]);
+                    (
+                        Some(*loc.pose()),
+                        FrameRecord {
+                            t_s: t,
+                            tires_found: 4,
+                            located: true,
+                            error: None,
+                            keypoints_px: Some(kp),
+                        },
+                    )
+                }
+                Err(e) => {
+                    let found = match &e {
+                        controller::Error::TooFewTires { found } => *found,
+                        controller::Error::NoContrast { .. } => 0,
+                        _ => 4,
+                    };
+                    (
+                        None,
+                        FrameRecord {
+                            t_s: t,
+                            tires_found: found,
+                            located: false,
+                            error: Some(e.to_string()),
+                            keypoints_px: None,
+                        },
+                    )
+                }
+            };
+            if pose.is_some() {
+                previous_pose = pose;
+            }
+            if opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES {
+                kept.push((t, img, rec.keypoints_px));
+            }
+            frames.push(rec);
+            pending.push_back(Pending {
+                taken_s: t,
+                ready_s: t + ctl.solve_latency_s,
+                pose,
+                true_z: truth.position_mm.z,
+            });
+        }
+        // Solves that finished.
+        while pending.front().is_some_and(|p| p.ready_s <= t + 1e-9) {
+            let Some(p) = pending.pop_front() else { break };
+            let in_use = matches!(
+                chaser.stage(),
+                Stage::Chasing | Stage::Catching { .. } | Stage::Docking { .. }
+            );
+            if let Some(pose) = &p.pose {
+                if in_use && let Some(z) = chaser.predictor().predict_z(p.taken_s) {
+                    predictions.push(PredictionCheck {
+                        t_s: p.taken_s,
+                        predicted_z_mm: z,
+                        measured_z_mm: pose.position_mm.z,
+                        true_z_mm: p.true_z,
+                    });
+                }
+                last_measured = Some(*pose);
+            }
+            chaser.measurement(t, p.taken_s, p.pose.as_ref());
+        }
+        // A command every command period.
+        if step % command_every == 0 {
+            // The chaser's own state: its leg encoders through the forward kinematics.
+            let own = tb.chaser_encoder_o3(&own_guess).map(|(o3, r)| {
+                let (yaw, pitch, roll) = glam::DQuat::from_mat3(&r).to_euler(EulerRot::ZYX);
+                ChaserPose {
+                    position_mm: o3,
+                    roll_deg: roll.to_degrees(),
+                    pitch_deg: pitch.to_degrees(),
+                    yaw_deg: yaw.to_degrees(),
+                }
+            });
+            if let Some(o) = &own {
+                own_guess = crate::check::chaser_platform_pose(
+                    &chaser_cfg,
+                    o.position_mm,
+                    o.chaser_to_nav(),
+                );
+            }
+            chaser.own_pose(own);
+            let cmd = chaser.step(t);
+            set_from = set_to;
+            set_to = cmd.pose;
+            set_step = step;
+            let (o3, r) = tb.o3();
+            samples.push(Sample {
+                t_s: t,
+                target_true: pose6(&tb.gear_pose()),
+                target_measured: last_measured.as_ref().map(pose6),
+                target_predicted: chaser.predictor().predict(t).as_ref().map(pose6),
+                chaser_true: chaser_pose6(o3, r),
+                chaser_commanded: chaser_cmd6(&cmd.pose),
+                phase: cmd.phase,
+            });
+            if cmd.lock {
+                let lock = tb.try_lock();
+                match lock {
+                    LockResult::Locked { errors_mm } => {
+                        docking_errors = Some(errors_mm);
+                        time_to_dock = Some(t);
+                        outcome = Some((
+                            Outcome::Docked,
+                            format!(
+                                "all three tires locked, worst {:.2} mm from its cradle's centre",
+                                errors_mm.iter().copied().fold(0.0, f64::max)
+                            ),
+                        ));
+                    }
+                    LockResult::Missed { errors_mm, out } => {
+                        docking_errors = Some(errors_mm);
+                        let names: Vec<String> =
+                            out.iter().map(|(n, d)| format!("{n} {d:.2} mm")).collect();
+                        outcome = Some((
+                            Outcome::Missed,
+                            format!(
+                                "lock attempted with tires outside the {} mm tolerance: {}",
+                                chaser_cfg.gripper.capture_tolerance_mm,
+                                names.join(", ")
+                            ),
+                        ));
+                    }
+                }
+            }
+            match chaser.stage() {
+                Stage::Lost if outcome.is_none() => {
+                    outcome = Some((
+                        Outcome::LostTarget,
+                        format!(
+                            "no pose for more than {} s (controller.lost_target_timeout_s)",
+                            ctl.lost_target_timeout_s
+                        ),
+                    ));
+                }
+                Stage::Infeasible if outcome.is_none() => {
+                    outcome = Some((
+                        Outcome::LostTarget,
+                        format!(
+                            "no feasible chase plan for the predicted pose: {}",
+                            chaser
+                                .last_plan_error()
+                                .map_or_else(String::new, |e| e.to_string())
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+        }
+        if outcome.is_some() {
+            break;
+        }
+        // The chaser's motion controller: the set point moves linearly from the previous
+        // command to the new one over one command period (a first-order hold).
+        let f = ((step - set_step) as f64 / command_every as f64).min(1.0);
+        let sp = lerp_pose(&set_from, &set_to, f);
+        match tb.command_chaser(sp.position_mm, sp.chaser_to_nav()) {
+            Ok(leg) if leg.is_clamped() => commands_clamped += 1,
+            Ok(_) => {}
+            Err(_) => command_rejections += 1,
+        }
+        tb.command_target_moving(&motion.pose_at(&rest, t), motion.rates(t))?;
+        for e in tb.step() {
+            if e.kind == ContactKind::UndesiredCollision {
+                if outcome.is_none() {
+                    let k = tb.keypoint_errors_mm();
+                    outcome = Some((
+                        Outcome::Collided,
+                        format!(
+                            "{} hit {} at {:.3} s ({:.1} mm/s, {:.2} N); keypoints A, B, C then {:.2}, {:.2}, {:.2} mm from their zones' centres",
+                            e.bodies.0,
+                            e.bodies.1,
+                            e.t_s,
+                            e.relative_speed_mm_s,
+                            e.force_n,
+                            k[0],
+                            k[1],
+                            k[2]
+                        ),
+                    ));
+                }
+                collisions.push(e);
+            }
+        }
+        if outcome.is_some() {
+            break;
+        }
+    }
+    let (outcome, reason) = outcome.unwrap_or((
+        Outcome::Timeout,
+        format!(
+            "not docked within episode.duration_s = {} s",
+            episode.duration_s
+        ),
+    ));
+    let metrics = metrics(
+        &samples,
+        &frames,
+        &predictions,
+        collisions,
+        docking_errors,
+        time_to_dock,
+        ctl.command_period_s,
+    );
+    let settings = json!({
+        "scene": scene.name,
+        "seed": episode.seed,
+        "prediction": predictor != Predictor::Off,
+        "predictor": predictor.as_str(),
+        "pose_period_s": ctl.pose_period_s,
+        "solve_latency_s": ctl.solve_latency_s,
+        "command_period_s": ctl.command_period_s,
+        "phase3_speed_mm_s": ctl.phase3_speed_mm_s,
+        "final_speed_mm_s": ctl.final_speed_mm_s,
+        "capture_tolerance_mm": chaser_cfg.gripper.capture_tolerance_mm,
+        "physics_dt_s": dt,
+        "duration_s": episode.duration_s,
+        "renderer": source.renderer().adapter_info().name,
+        "commands_refused": command_rejections,
+        "commands_clamped": commands_clamped,
+    });
+    Ok(EpisodeRecord {
+        outcome,
+        reason,
+        end_s: tb.time_s(),
+        metrics,
+        settings,
+        wall_s: started.elapsed().as_secs_f64(),
+        samples,
+        frames,
+        predictions,
+        kept_frames: kept,
+    })
+}
+
+fn metrics(
+    samples: &[Sample],
+    frames: &[FrameRecord],
+    predictions: &[PredictionCheck],
+    collisions: Vec<crate::world::contacts::ContactEvent>,
+    docking_errors: Option<[f64; 3]>,
+    time_to_dock: Option<f64>,
+    period: f64,
+) -> Metrics {
+    let accel = |f: &dyn Fn(&Sample) -> Pose6| -> f64 {
+        samples
+            .windows(3)
+            .map(|w| {
+                let p: [DVec3; 3] = std::array::from_fn(|i| {
+                    let v = f(&w[i]);
+                    DVec3::new(v[0], v[1], v[2])
+                });
+                ((p[2] - 2.0 * p[1] + p[0]) / (period * period)).length()
+            })
+            .fold(0.0, f64::max)
+    };
+    let max_abs = |f: &dyn Fn(&PredictionCheck) -> f64| -> Option<f64> {
+        predictions.iter().map(f).map(f64::abs).reduce(f64::max)
+    };
+    Metrics {
+        docking_errors_mm: docking_errors,
+        docking_error_mm: docking_errors.map(|e| e.iter().copied().fold(0.0, f64::max)),
+        time_to_dock_s: time_to_dock,
+        peak_commanded_accel_mm_s2: accel(&|s: &Sample| s.chaser_commanded),
+        peak_accel_mm_s2: accel(&|s: &Sample| s.chaser_true),
+        max_prediction_error_mm: max_abs(&|p: &PredictionCheck| p.predicted_z_mm - p.measured_z_mm),
+        max_prediction_error_true_mm: max_abs(&|p: &PredictionCheck| {
+            p.predicted_z_mm - p.true_z_mm
+        }),
+        frames: frames.len(),
+        frames_located: frames.iter().filter(|f| f.located).count(),
+        collisions,
+    }
+}
