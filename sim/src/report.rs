@@ -700,6 +700,7 @@ mod tests {
                 docking_error_mm: Some(1.2),
                 time_to_dock_s: Some(11.96),
                 peak_commanded_accel_mm_s2: 40.0,
+                peak_chase_z_accel_mm_s2: 3.0,
                 peak_accel_mm_s2: 45.6,
                 max_prediction_error_mm: Some(2.1),
                 max_prediction_error_true_mm: Some(1.5),

@@ -114,6 +114,9 @@ pub struct Metrics {
     pub time_to_dock_s: Option<f64>,
     /// Peak magnitude of the commanded O3 acceleration over the chase, mm/s².
     pub peak_commanded_accel_mm_s2: f64,
+    /// Peak |commanded Z1 acceleration| during the speed-controlled chase (phases 1-3;
+    /// eq. 9-10 keep it small and near constant), mm/s².
+    pub peak_chase_z_accel_mm_s2: f64,
     /// Peak magnitude of the true O3 acceleration (0.04 s differences), mm/s².
     pub peak_accel_mm_s2: f64,
     /// Largest |predicted − measured| Z over the measurements (Fig. 19), mm.

@@ -466,6 +466,14 @@ fn metrics(
         docking_error_mm: docking_errors.map(|e| e.iter().copied().fold(0.0, f64::max)),
         time_to_dock_s: time_to_dock,
         peak_commanded_accel_mm_s2: accel(&|s: &Sample| s.chaser_commanded),
+        peak_chase_z_accel_mm_s2: samples
+            .windows(3)
+            .filter(|w| w.iter().all(|s| (1..=3).contains(&s.phase)) && w[2].phase < 3)
+            .map(|w| {
+                let z: [f64; 3] = std::array::from_fn(|i| w[i].chaser_commanded[2]);
+                ((z[2] - 2.0 * z[1] + z[0]) / (period * period)).abs()
+            })
+            .fold(0.0, f64::max),
         peak_accel_mm_s2: accel(&|s: &Sample| s.chaser_true),
         max_prediction_error_mm: max_abs(&|p: &PredictionCheck| p.predicted_z_mm - p.measured_z_mm),
         max_prediction_error_true_mm: max_abs(&|p: &PredictionCheck| {

@@ -1,0 +1,99 @@
+//! The closed loop end to end (paper IV, V): rendered frames in, chaser commands out,
+//! contact events scoring each attempt. The paper's findings must come out of the
+//! simulation: with prediction the z-motion scene docks within the mechanism's 4 mm and
+//! the Z prediction error stays within 4 mm (Fig. 18, 19); without prediction it does not
+//! dock (Fig. 16); with a 5 mm/s phase-3 speed it does not dock (Fig. 17).
+
+use std::path::Path;
+
+use sim::Scene;
+use sim::episode::{EpisodeOptions, EpisodeRecord, Outcome, run_episode};
+
+fn scene(name: &str) -> Scene {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(name);
+    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn run(s: &Scene, prediction: Option<bool>) -> EpisodeRecord {
+    let rec = run_episode(
+        s,
+        &EpisodeOptions {
+            prediction,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    eprintln!(
+        "{} prediction {:?}: {:?} ({}), wall {:.2} s",
+        s.name, prediction, rec.outcome, rec.reason, rec.wall_s
+    );
+    // Nothing the controller commanded is ever NaN.
+    for smp in &rec.samples {
+        assert!(smp.chaser_commanded.iter().all(|v| v.is_finite()), "{smp:?}");
+    }
+    rec
+}
+
+#[test]
+fn z_motion_docks_with_prediction_and_not_without() {
+    let s = scene("z-motion.json");
+    let on = run(&s, Some(true));
+    assert_eq!(on.outcome, Outcome::Docked, "{}", on.reason);
+    let err = on.metrics.docking_error_mm.expect("docking error");
+    let tol = s.chaser.as_ref().expect("chaser").gripper.capture_tolerance_mm;
+    assert!(err < tol, "{err} mm");
+    // Fig. 19: the Z prediction error within the mechanism's 4 mm.
+    let pe = on.metrics.max_prediction_error_mm.expect("predictions");
+    assert!(pe < 4.0, "max Z prediction error {pe} mm");
+    assert!(on.metrics.collisions.is_empty());
+    // The chase is seen: most frames located, and the blind final stage is short.
+    assert!(on.metrics.frames_located * 10 >= on.metrics.frames * 8);
+    let off = run(&s, Some(false));
+    assert_ne!(off.outcome, Outcome::Docked, "{}", off.reason);
+    if let Some(e) = off.metrics.docking_error_mm {
+        assert!(e > tol, "without prediction the lock is {e} mm off");
+    }
+}
+
+#[test]
+fn a_slow_phase3_speed_does_not_dock() {
+    let mut s = scene("z-motion.json");
+    if let Some(c) = s.controller.as_mut() {
+        c.phase3_speed_mm_s = 5.0;
+    }
+    let rec = run(&s, None);
+    assert_ne!(rec.outcome, Outcome::Docked, "{}", rec.reason);
+}
+
+#[test]
+fn episodes_are_deterministic() {
+    let s = scene("z-motion.json");
+    let a = run(&s, None);
+    let b = run(&s, None);
+    assert_eq!(a.outcome, b.outcome);
+    assert_eq!(a.samples, b.samples);
+    assert_eq!(a.frames, b.frames);
+}
+
+#[test]
+fn an_infeasible_plan_is_refused_before_the_episode_naming_the_phase() {
+    let mut s = scene("z-motion.json");
+    if let Some(c) = s.chaser.as_mut() {
+        // Docked O3 lower than phase 3 would leave: eq. 4 cannot end above it.
+        c.mechanism.h_t_mm = 160.0;
+    }
+    let err = run_episode(&s, &EpisodeOptions::default()).expect_err("refused");
+    let msg = err.to_string();
+    assert!(msg.contains("phase 3"), "{msg}");
+}
+
+#[test]
+fn a_blinded_camera_loses_the_target_with_finite_commands() {
+    let mut s = scene("z-motion.json");
+    // No exposure: black frames, no contrast, no pose.
+    s.noise.exposure = 0.0;
+    let rec = run(&s, None);
+    assert_eq!(rec.outcome, Outcome::LostTarget, "{}", rec.reason);
+    assert_eq!(rec.metrics.frames_located, 0);
+    assert!(rec.frames.iter().all(|f| f.error.is_some()));
+}
