@@ -10,7 +10,9 @@ use sim::Scene;
 use sim::episode::{EpisodeOptions, EpisodeRecord, Outcome, run_episode};
 
 fn scene(name: &str) -> Scene {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes")
+        .join(name);
     Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -29,7 +31,10 @@ fn run(s: &Scene, prediction: Option<bool>) -> EpisodeRecord {
     );
     // Nothing the controller commanded is ever NaN.
     for smp in &rec.samples {
-        assert!(smp.chaser_commanded.iter().all(|v| v.is_finite()), "{smp:?}");
+        assert!(
+            smp.chaser_commanded.iter().all(|v| v.is_finite()),
+            "{smp:?}"
+        );
     }
     rec
 }
@@ -40,7 +45,12 @@ fn z_motion_docks_with_prediction_and_not_without() {
     let on = run(&s, Some(true));
     assert_eq!(on.outcome, Outcome::Docked, "{}", on.reason);
     let err = on.metrics.docking_error_mm.expect("docking error");
-    let tol = s.chaser.as_ref().expect("chaser").gripper.capture_tolerance_mm;
+    let tol = s
+        .chaser
+        .as_ref()
+        .expect("chaser")
+        .gripper
+        .capture_tolerance_mm;
     assert!(err < tol, "{err} mm");
     // Fig. 19: the Z prediction error within the mechanism's 4 mm.
     let pe = on.metrics.max_prediction_error_mm.expect("predictions");
