@@ -2,8 +2,10 @@
 //! scene files (and, as they land, the Rapier world, the wgpu renderer and the episodes);
 //! it depends on `controller`, never the reverse.
 
+pub mod batch;
 pub mod check;
 pub mod dataset;
+pub mod distributions;
 pub mod episode;
 pub mod frames;
 pub mod motion;

@@ -126,6 +126,61 @@ enum Command {
         #[arg(long, default_value = "episode")]
         out: PathBuf,
     },
+    /// Monte Carlo: N episodes with parameters drawn from the scene's `randomize`
+    /// section, in parallel; appends DIR/runs.jsonl as runs finish, writes
+    /// DIR/summary.json; resumes into the same DIR. Shards for clusters.
+    Batch {
+        /// The scene file.
+        scene: PathBuf,
+        /// Runs in the whole batch.
+        #[arg(long)]
+        runs: u64,
+        /// Master seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Parallel jobs.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// This shard (else SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX).
+        #[arg(long)]
+        shard_index: Option<u64>,
+        /// Shard count (else SLURM_ARRAY_TASK_COUNT).
+        #[arg(long)]
+        shard_count: Option<u64>,
+        /// Prediction on or off (default: the scene's).
+        #[arg(long, value_enum)]
+        prediction: Option<OnOff>,
+    },
+    /// Merge shard folders of one batch into one folder with one summary.
+    Merge {
+        /// The shard folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Paired runs with prediction on and off on the same seeds: table, paired
+    /// difference with its interval, McNemar's test, a Fig. 16-style plot.
+    Compare {
+        /// The scene file.
+        scene: PathBuf,
+        /// Pairs.
+        #[arg(long, default_value_t = 20)]
+        runs: u64,
+        /// Master seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Parallel jobs.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -182,6 +237,85 @@ fn run(cli: Cli) -> Result<()> {
             view,
             samples,
         } => render(&scene, t, &out, view, samples),
+        Command::Batch {
+            scene,
+            runs,
+            seed,
+            jobs,
+            out,
+            shard_index,
+            shard_count,
+            prediction,
+        } => {
+            use std::io::IsTerminal;
+            let s = Scene::load(&scene)?;
+            let opts = sim::batch::BatchOptions {
+                runs,
+                seed,
+                jobs,
+                out: out.clone(),
+                shard: sim::batch::shard_from(shard_index, shard_count)?,
+                prediction: prediction.map(|p| p == OnOff::On),
+                progress: std::io::stderr().is_terminal(),
+            };
+            let started = Instant::now();
+            let summary = sim::batch::run_batch(&s, &opts)?;
+            let wall = started.elapsed().as_secs_f64();
+            let n = summary["runs"].as_u64().unwrap_or(0);
+            println!(
+                "{} runs: success {:.3} (Wilson 95 % {:.3}-{:.3}), outcomes {}; {:.1} s wall, {:.1} runs/min at --jobs {jobs}",
+                n,
+                summary["success_rate"].as_f64().unwrap_or(0.0),
+                summary["success_wilson_95"][0].as_f64().unwrap_or(0.0),
+                summary["success_wilson_95"][1].as_f64().unwrap_or(0.0),
+                summary["outcomes"],
+                wall,
+                60.0 * n as f64 / wall.max(1e-9)
+            );
+            Ok(())
+        }
+        Command::Merge { dirs, out } => {
+            let summary = sim::batch::merge(&dirs, &out)?;
+            println!(
+                "merged {} runs into {}: success {:.3}",
+                summary["runs"],
+                out.display(),
+                summary["success_rate"].as_f64().unwrap_or(0.0)
+            );
+            Ok(())
+        }
+        Command::Compare {
+            scene,
+            runs,
+            seed,
+            jobs,
+            out,
+        } => {
+            use std::io::IsTerminal;
+            let s = Scene::load(&scene)?;
+            let opts = sim::batch::BatchOptions {
+                runs,
+                seed,
+                jobs,
+                out: out.clone(),
+                shard: (0, 1),
+                prediction: None,
+                progress: std::io::stderr().is_terminal(),
+            };
+            let r = sim::batch::compare(&s, &opts)?;
+            println!(
+                "{} pairs: success on {:.3}, off {:.3}; paired difference {:+.3} (95 % {:+.3} to {:+.3}); McNemar p = {:.3}; wrote {}",
+                r["pairs"],
+                r["prediction_on"]["success_rate"].as_f64().unwrap_or(0.0),
+                r["prediction_off"]["success_rate"].as_f64().unwrap_or(0.0),
+                r["success_difference"].as_f64().unwrap_or(0.0),
+                r["success_difference_95"][0].as_f64().unwrap_or(0.0),
+                r["success_difference_95"][1].as_f64().unwrap_or(0.0),
+                r["mcnemar_exact_p"].as_f64().unwrap_or(1.0),
+                out.display()
+            );
+            Ok(())
+        }
         Command::Run {
             scene,
             prediction,
@@ -193,6 +327,7 @@ fn run(cli: Cli) -> Result<()> {
                 prediction: prediction.map(|p| p == OnOff::On),
                 seed,
                 keep_frames: true,
+                controller_camera: None,
             };
             let rec = sim::episode::run_episode(&s, &opts)
                 .with_context(|| scene.display().to_string())?;

@@ -64,6 +64,9 @@ pub struct Scene {
     /// Renderer settings.
     #[serde(default)]
     pub render: RenderConfig,
+    /// What Monte Carlo batches randomize per run (`docksim batch`).
+    #[serde(default)]
+    pub randomize: Option<crate::distributions::Randomize>,
 }
 
 /// The target: an upside-down Stewart platform carrying the landing gear (paper II-A).
@@ -640,6 +643,10 @@ impl Scene {
             }
         }
         self.noise.validate("noise")?;
+        if let Some(r) = &self.randomize {
+            r.validate("randomize")
+                .map_err(|(field, reason)| SceneIssue::new(field, reason))?;
+        }
         if !(1..=16).contains(&self.render.samples) {
             return Err(SceneIssue::new("render.samples", "must be within 1..=16"));
         }

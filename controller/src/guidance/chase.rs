@@ -240,20 +240,7 @@ impl Chaser {
                 to,
             } => {
                 // The end of the move follows the predicted target (blind from here on).
-                let to = self
-                    .predictor
-                    .predict(t0_s + duration_s)
-                    .and_then(|g| {
-                        ChasePlan::with_clearance(
-                            &self.p.mechanism,
-                            &self.p.gear,
-                            &g,
-                            DVec3::ZERO,
-                            self.p.clearance_mm,
-                        )
-                        .ok()
-                    })
-                    .map_or(to, |pl| pl.pose(Phase::Docked));
+                let to = self.predicted_docking(t0_s + duration_s).unwrap_or(to);
                 let s = ((t_s - t0_s) / duration_s).clamp(0.0, 1.0);
                 let pose = final_move(&from, &to, v0_mm_s, duration_s, s);
                 if s >= 1.0 {
@@ -270,20 +257,7 @@ impl Chaser {
             }
             Stage::Docking { at, lock_at_s } => {
                 // Track the docking pose of the predicted target until the lock.
-                let at = self
-                    .predictor
-                    .predict(t_s)
-                    .and_then(|g| {
-                        ChasePlan::with_clearance(
-                            &self.p.mechanism,
-                            &self.p.gear,
-                            &g,
-                            DVec3::ZERO,
-                            self.p.clearance_mm,
-                        )
-                        .ok()
-                    })
-                    .map_or(at, |pl| pl.pose(Phase::Docked));
+                let at = self.predicted_docking(t_s).unwrap_or(at);
                 self.stage = Stage::Docking { at, lock_at_s };
                 // Lock once the chaser's own encoders say it is there (or after the
                 // longest settle): the platform lags its commands.
@@ -308,6 +282,24 @@ impl Chaser {
             self.last = cmd;
         }
         self.last
+    }
+
+    /// The plan for the target predicted at `t_s`.
+    fn plan_for(&self, t_s: f64) -> Option<ChasePlan> {
+        let g = self.predictor.predict(t_s)?;
+        ChasePlan::with_clearance(
+            &self.p.mechanism,
+            &self.p.gear,
+            &g,
+            DVec3::ZERO,
+            self.p.clearance_mm,
+        )
+        .ok()
+    }
+
+    /// The docking pose (phase 4) for the target predicted at `t_s`.
+    fn predicted_docking(&self, t_s: f64) -> Option<ChaserPose> {
+        self.plan_for(t_s).map(|p| p.pose(Phase::Docked))
     }
 
     /// Phases 1 → 3.
@@ -347,20 +339,7 @@ impl Chaser {
             .fold(0.0, f64::max);
             let duration = ((rise + turn) / self.p.final_speed_mm_s).max(0.05);
             let end = t_s + duration;
-            let to = self
-                .predictor
-                .predict(end)
-                .and_then(|g| {
-                    ChasePlan::with_clearance(
-                        &self.p.mechanism,
-                        &self.p.gear,
-                        &g,
-                        DVec3::ZERO,
-                        self.p.clearance_mm,
-                    )
-                    .ok()
-                })
-                .map_or(dock_now, |pl| pl.pose(Phase::Docked));
+            let to = self.predicted_docking(end).unwrap_or(dock_now);
             self.stage = Stage::Catching {
                 t0_s: t_s,
                 duration_s: duration,

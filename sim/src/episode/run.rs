@@ -41,6 +41,9 @@ pub struct EpisodeOptions {
     pub seed: Option<u64>,
     /// Keep up to [`KEPT_FRAMES`] camera frames for a contact sheet.
     pub keep_frames: bool,
+    /// The camera model the controller believes (a calibration error); the frames are
+    /// always rendered with the scene's true camera. `None`: the scene's.
+    pub controller_camera: Option<controller::camera::Camera>,
 }
 
 /// Why an episode could not run (its outcome, whatever it is, is not an error).
@@ -92,14 +95,12 @@ fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
 }
 
 fn chaser_cmd6(p: &ChaserPose) -> Pose6 {
-    [
-        p.position_mm.x,
-        p.position_mm.y,
-        p.position_mm.z,
-        p.roll_deg,
-        p.pitch_deg,
-        p.yaw_deg,
-    ]
+    pose6(&GearPose {
+        position_mm: p.position_mm,
+        roll_deg: p.roll_deg,
+        pitch_deg: p.pitch_deg,
+        yaw_deg: p.yaw_deg,
+    })
 }
 
 /// A frame's pose, waiting out the solve latency.
@@ -124,6 +125,11 @@ pub fn run_episode_with(
         e.seed = seed;
     }
     check(&scene)?;
+    // The source may have served another scene (a batch worker): this run's camera
+    // effects and the default style, so that a run's frames never depend on the runs
+    // before it.
+    source.set_effects(scene.noise);
+    source.set_style(crate::render::TestbedStyle::default());
     let ctl = scene
         .controller
         .ok_or(EpisodeError::Missing("controller"))?;
@@ -143,7 +149,8 @@ pub fn run_episode_with(
         Some(true) => ctl.predictor,
     };
     let mut tb = Testbed::new(&scene)?;
-    let mut locator = Locator::new(scene.camera, scene.gear, scene.vision, scene.pose)
+    let believed = opts.controller_camera.unwrap_or(scene.camera);
+    let mut locator = Locator::new(believed, scene.gear, scene.vision, scene.pose)
         .map_err(|e| EpisodeError::Controller(e.to_string()))?;
     let mut chaser = Chaser::new(ChaseParams {
         mechanism: chaser_cfg.mechanism.to_guidance(),

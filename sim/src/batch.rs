@@ -1,0 +1,887 @@
+//! Monte Carlo batches (`docksim batch`, `merge`, `compare`): many closed-loop episodes with
+//! scene parameters drawn from the scene's `randomize` section, in parallel, appended to
+//! `DIR/runs.jsonl` as each finishes, summarized in `DIR/summary.json`.
+//!
+//! - **Seeds.** Run k's seed is SplitMix64(master seed, k): any run can be redone alone, on
+//!   any machine, and the same command gives the same runs.
+//! - **Resume.** `DIR/batch.json` names the scene (a hash of its contents) and the master
+//!   seed; running again into the same DIR skips the runs already in `runs.jsonl`, and a
+//!   DIR holding another scene's or seed's runs is refused.
+//! - **Shards.** A shard runs the global indices k with k mod n = i; `merge` joins shards
+//!   into exactly the summary one machine gives.
+//! - **Failures.** An error or a panic inside one run is that run's outcome (`error`,
+//!   `panic`) and the batch goes on.
+//! - **Summary.** Counts per outcome, the success (docked) rate with its 95 % Wilson
+//!   interval, docking-error quantiles over the docked runs. Runs are summarized in index
+//!   order and no wall time enters it: the file is byte-identical for the same runs.
+
+use std::collections::BTreeMap;
+use std::fs::{self, OpenOptions};
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use controller::camera::Camera;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use crate::dataset::write_atomic;
+use crate::distributions::Dist;
+use crate::episode::{EpisodeOptions, EpisodeRecord, run_episode_with};
+use crate::frames::{FrameSource, ViewKind};
+use crate::scene::Scene;
+
+/// Why a batch could not run or merge.
+#[derive(Debug, thiserror::Error)]
+pub enum BatchError {
+    /// The output folder cannot be used.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file or folder.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// A bad option.
+    #[error("{0}")]
+    Option(String),
+    /// Folders that cannot be merged.
+    #[error("cannot merge: {0}")]
+    Merge(String),
+    /// The renderer could not start.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> BatchError {
+    BatchError::Output {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    }
+}
+
+/// SplitMix64 of (master, index): run `index`'s seed.
+pub fn run_seed(master: u64, index: u64) -> u64 {
+    let mut z = master.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(index.wrapping_add(1)));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// FNV-1a 64 of the scene's canonical JSON, hex: names the scene in `batch.json`.
+pub fn scene_hash(scene: &Scene) -> String {
+    let text = serde_json::to_string(scene).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    }
+    format!("{h:016x}")
+}
+
+fn draw(d: &Option<Dist>, rng: &mut ChaCha8Rng) -> Option<f64> {
+    Some(match (*d)? {
+        Dist::Fixed(v) => v,
+        Dist::Uniform([lo, hi]) if hi > lo => rng.random_range(lo..=hi),
+        Dist::Uniform([lo, _]) => lo,
+        Dist::Normal { mean, sd } if sd > 0.0 => {
+            Normal::new(mean, sd).map_or(mean, |n| n.sample(rng))
+        }
+        Dist::Normal { mean, .. } => mean,
+    })
+}
+
+/// Run `seed`'s scene (drawn from `scene.randomize`), the controller's camera (with the
+/// calibration error) and the values drawn.
+pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
+    let mut s = scene.clone();
+    let Some(r) = scene.randomize else {
+        return (s, None, json!({}));
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut drawn = serde_json::Map::new();
+    if let Some(t) = s.target.as_mut() {
+        let amp = draw(&r.amplitude_scale, &mut rng);
+        let freq = draw(&r.frequency_scale, &mut rng);
+        let m = &mut t.motion;
+        for axis in [&mut m.x, &mut m.y, &mut m.z] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_mm *= amp.unwrap_or(1.0);
+                sine.frequency_hz *= freq.unwrap_or(1.0);
+                sine.phase_deg += draw(&r.phase_offset_deg, &mut rng).unwrap_or(0.0);
+            }
+        }
+        for axis in [&mut m.roll, &mut m.pitch, &mut m.yaw] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_deg *= amp.unwrap_or(1.0);
+                sine.frequency_hz *= freq.unwrap_or(1.0);
+                sine.phase_deg += draw(&r.phase_offset_deg, &mut rng).unwrap_or(0.0);
+            }
+        }
+        if let Some(a) = amp {
+            drawn.insert("amplitude_scale".into(), json!(a));
+        }
+        if let Some(f) = freq {
+            drawn.insert("frequency_scale".into(), json!(f));
+        }
+        if r.start_offset_mm.is_some() {
+            let dx = draw(&r.start_offset_mm, &mut rng).unwrap_or(0.0);
+            let dy = draw(&r.start_offset_mm, &mut rng).unwrap_or(0.0);
+            t.rest_position_mm[0] += dx;
+            t.rest_position_mm[1] += dy;
+            drawn.insert("start_offset_mm".into(), json!([dx, dy]));
+        }
+    }
+    let mut believed = None;
+    if r.focal_error_pct.is_some() || r.principal_error_px.is_some() {
+        let mut c = s.camera;
+        let f = draw(&r.focal_error_pct, &mut rng).unwrap_or(0.0);
+        let dx = draw(&r.principal_error_px, &mut rng).unwrap_or(0.0);
+        let dy = draw(&r.principal_error_px, &mut rng).unwrap_or(0.0);
+        c.fx_px *= 1.0 + f / 100.0;
+        c.fy_px *= 1.0 + f / 100.0;
+        c.cx_px += dx;
+        c.cy_px += dy;
+        believed = Some(c);
+        drawn.insert("focal_error_pct".into(), json!(f));
+        drawn.insert("principal_error_px".into(), json!([dx, dy]));
+    }
+    if let Some(v) = draw(&r.pixel_sigma, &mut rng) {
+        s.noise.pixel_sigma = v;
+        drawn.insert("pixel_sigma".into(), json!(v));
+    }
+    if let (Some(v), Some(c)) = (draw(&r.solve_latency_s, &mut rng), s.controller.as_mut()) {
+        c.solve_latency_s = v;
+        drawn.insert("solve_latency_s".into(), json!(v));
+    }
+    if let Some(e) = s.episode.as_mut() {
+        e.seed = seed;
+    }
+    (s, believed, Value::Object(drawn))
+}
+
+/// One line of `runs.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunLine {
+    /// Global run index.
+    pub index: u64,
+    /// Its seed.
+    pub seed: u64,
+    /// Prediction on (the scene's predictor) or off.
+    pub prediction: bool,
+    /// `docked`, `collided`, `missed`, `lost_target`, `timeout`, or `error`/`panic`.
+    pub outcome: String,
+    /// Why.
+    pub reason: String,
+    /// Worst keypoint's distance from its cradle at the lock, mm.
+    pub docking_error_mm: Option<f64>,
+    /// Time of the lock, s.
+    pub time_to_dock_s: Option<f64>,
+    /// Largest |predicted − measured| Z, mm.
+    pub max_prediction_error_mm: Option<f64>,
+    /// Frames and frames located.
+    pub frames: usize,
+    /// Frames located.
+    pub frames_located: usize,
+    /// Undesired collisions.
+    pub collisions: usize,
+    /// The values drawn for this run.
+    pub params: Value,
+    /// Wall time, s (not in the summary).
+    pub wall_s: f64,
+}
+
+impl RunLine {
+    fn from_record(
+        index: u64,
+        seed: u64,
+        prediction: bool,
+        rec: &EpisodeRecord,
+        params: Value,
+    ) -> Self {
+        Self {
+            index,
+            seed,
+            prediction,
+            outcome: rec.outcome.as_str().into(),
+            reason: rec.reason.clone(),
+            docking_error_mm: rec.metrics.docking_error_mm,
+            time_to_dock_s: rec.metrics.time_to_dock_s,
+            max_prediction_error_mm: rec.metrics.max_prediction_error_mm,
+            frames: rec.metrics.frames,
+            frames_located: rec.metrics.frames_located,
+            collisions: rec.metrics.collisions.len(),
+            params,
+            wall_s: rec.wall_s,
+        }
+    }
+
+    fn failed(
+        index: u64,
+        seed: u64,
+        prediction: bool,
+        outcome: &str,
+        reason: String,
+        params: Value,
+    ) -> Self {
+        Self {
+            index,
+            seed,
+            prediction,
+            outcome: outcome.into(),
+            reason,
+            docking_error_mm: None,
+            time_to_dock_s: None,
+            max_prediction_error_mm: None,
+            frames: 0,
+            frames_located: 0,
+            collisions: 0,
+            params,
+            wall_s: 0.0,
+        }
+    }
+}
+
+/// Runs global index `index` of a batch of `scene` with `master` seed.
+pub fn run_one(
+    scene: &Scene,
+    master: u64,
+    index: u64,
+    prediction: Option<bool>,
+    source: &mut Option<FrameSource>,
+) -> RunLine {
+    let seed = run_seed(master, index);
+    let (s, believed, params) = draw_run(scene, seed);
+    let pred_on = match prediction {
+        Some(p) => p,
+        None => s
+            .controller
+            .is_some_and(|c| c.predictor != crate::scene::Predictor::Off),
+    };
+    if source.is_none() {
+        match FrameSource::new(&s, ViewKind::Camera) {
+            Ok(f) => *source = Some(f),
+            Err(e) => return RunLine::failed(index, seed, pred_on, "error", e.to_string(), params),
+        }
+    }
+    let Some(src) = source.as_mut() else {
+        return RunLine::failed(index, seed, pred_on, "error", "no renderer".into(), params);
+    };
+    let opts = EpisodeOptions {
+        prediction,
+        seed: Some(seed),
+        keep_frames: false,
+        controller_camera: believed,
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_episode_with(&s, &opts, src)
+    }));
+    match result {
+        Ok(Ok(rec)) => RunLine::from_record(index, seed, pred_on, &rec, params),
+        Ok(Err(e)) => RunLine::failed(index, seed, pred_on, "error", e.to_string(), params),
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+                .unwrap_or_else(|| "panic".into());
+            // A panic may leave the renderer mid-frame: start a fresh one next time.
+            *source = None;
+            RunLine::failed(index, seed, pred_on, "panic", msg, params)
+        }
+    }
+}
+
+/// What a batch runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchOptions {
+    /// Runs in the whole batch (all shards).
+    pub runs: u64,
+    /// Master seed.
+    pub seed: u64,
+    /// Parallel jobs.
+    pub jobs: usize,
+    /// Output folder.
+    pub out: PathBuf,
+    /// This shard and the shard count.
+    pub shard: (u64, u64),
+    /// Prediction override.
+    pub prediction: Option<bool>,
+    /// Show progress (on a terminal).
+    pub progress: bool,
+}
+
+/// The manifest `batch.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Scene name.
+    pub scene: String,
+    /// [`scene_hash`].
+    pub scene_hash: String,
+    /// Master seed.
+    pub master_seed: u64,
+    /// Runs of the whole batch.
+    pub runs: u64,
+    /// Prediction override (`None`: the scene's).
+    pub prediction: Option<bool>,
+    /// Shard index and count (`[0, 1]`: the whole batch).
+    pub shard: [u64; 2],
+}
+
+fn read_runs(path: &Path) -> Result<Vec<RunLine>, BatchError> {
+    let Ok(f) = fs::File::open(path) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for (n, line) in std::io::BufReader::new(f).lines().enumerate() {
+        let line = line.map_err(|e| io_err(path, e))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        // A line cut by a crash is skipped (that run is redone).
+        if let Ok(r) = serde_json::from_str::<RunLine>(&line) {
+            out.push(r);
+        } else {
+            eprintln!(
+                "{}: line {} unreadable, its run will be redone",
+                path.display(),
+                n + 1
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// The shard from the options or the environment: `--shard-index`/`--shard-count`, else
+/// `SLURM_ARRAY_TASK_ID` (0-based, as Slurm's `--array=0-N`) with `SLURM_ARRAY_TASK_COUNT`,
+/// else `JOB_COMPLETION_INDEX` (Kubernetes Indexed Jobs) with `count`.
+pub fn shard_from(index: Option<u64>, count: Option<u64>) -> Result<(u64, u64), BatchError> {
+    let env = |k: &str| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    };
+    let (i, n) = match (index, count) {
+        (Some(i), Some(n)) => (i, n),
+        (Some(_), None) => {
+            return Err(BatchError::Option(
+                "--shard-index needs --shard-count".into(),
+            ));
+        }
+        (None, count) => {
+            if let (Some(i), Some(n)) = (
+                env("SLURM_ARRAY_TASK_ID"),
+                count.or(env("SLURM_ARRAY_TASK_COUNT")),
+            ) {
+                (i, n)
+            } else if let Some(i) = env("JOB_COMPLETION_INDEX") {
+                let n = count.ok_or_else(|| {
+                    BatchError::Option("JOB_COMPLETION_INDEX is set: give --shard-count".into())
+                })?;
+                (i, n)
+            } else {
+                (0, count.unwrap_or(1))
+            }
+        }
+    };
+    if n == 0 || i >= n {
+        return Err(BatchError::Option(format!(
+            "shard index {i} must be below the shard count {n} (> 0)"
+        )));
+    }
+    Ok((i, n))
+}
+
+/// Runs (or resumes) a batch; returns the summary.
+pub fn run_batch(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> {
+    if opts.runs == 0 {
+        return Err(BatchError::Option("--runs must be at least 1".into()));
+    }
+    if opts.jobs == 0 {
+        return Err(BatchError::Option("--jobs must be at least 1".into()));
+    }
+    crate::check::check(scene)
+        .map_err(|e| BatchError::Option(format!("the scene is refused: {e}")))?;
+    fs::create_dir_all(&opts.out)
+        .map_err(|e| io_err(&opts.out, format!("cannot create it: {e}")))?;
+    let manifest = Manifest {
+        scene: scene.name.clone(),
+        scene_hash: scene_hash(scene),
+        master_seed: opts.seed,
+        runs: opts.runs,
+        prediction: opts.prediction,
+        shard: [opts.shard.0, opts.shard.1],
+    };
+    let mpath = opts.out.join("batch.json");
+    if let Ok(text) = fs::read_to_string(&mpath) {
+        let old: Manifest = serde_json::from_str(&text).map_err(|e| io_err(&mpath, e))?;
+        if old != manifest {
+            return Err(io_err(
+                &mpath,
+                format!(
+                    "holds another batch (scene {} {}, seed {}, {} runs, prediction {:?}, shard {:?}); this one is scene {} {}, seed {}, {} runs, prediction {:?}, shard {:?}: use another --out",
+                    old.scene,
+                    old.scene_hash,
+                    old.master_seed,
+                    old.runs,
+                    old.prediction,
+                    old.shard,
+                    manifest.scene,
+                    manifest.scene_hash,
+                    manifest.master_seed,
+                    manifest.runs,
+                    manifest.prediction,
+                    manifest.shard
+                ),
+            ));
+        }
+    } else {
+        let text = serde_json::to_string_pretty(&manifest).map_err(|e| io_err(&mpath, e))?;
+        write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
+    }
+    let rpath = opts.out.join("runs.jsonl");
+    let done: std::collections::HashSet<u64> = read_runs(&rpath)?.iter().map(|r| r.index).collect();
+    let todo: Vec<u64> = (0..opts.runs)
+        .filter(|k| k % opts.shard.1 == opts.shard.0 && !done.contains(k))
+        .collect();
+    let mut file = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&rpath)
+        .map_err(|e| io_err(&rpath, e))?;
+    // A line cut by a crash ends without a newline: end it, so the next run's line
+    // starts on its own (the cut line is skipped when read, its run redone).
+    if fs::read(&rpath).is_ok_and(|b| b.last().is_some_and(|&c| c != b'\n')) {
+        writeln!(file).map_err(|e| io_err(&rpath, e))?;
+    }
+    let file = Mutex::new(file);
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(todo.len() as u64);
+        if let Ok(st) = indicatif::ProgressStyle::with_template(
+            "{spinner} runs {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}",
+        ) {
+            b.set_style(st.progress_chars("=> "));
+        }
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs)
+        .build()
+        .map_err(|e| BatchError::Option(format!("--jobs {}: {e}", opts.jobs)))?;
+    let write_error: Mutex<Option<BatchError>> = Mutex::new(None);
+    pool.install(|| {
+        todo.par_iter().for_each_init(
+            || None::<FrameSource>,
+            |source, &k| {
+                let line = run_one(scene, opts.seed, k, opts.prediction, source);
+                let text = serde_json::to_string(&line).unwrap_or_default();
+                if let Ok(mut f) = file.lock() {
+                    let r = writeln!(f, "{text}").and_then(|()| f.flush());
+                    if let Err(e) = r
+                        && let Ok(mut w) = write_error.lock()
+                    {
+                        *w = Some(io_err(&rpath, e));
+                    }
+                }
+                bar.set_message(line.outcome.clone());
+                bar.inc(1);
+            },
+        );
+    });
+    bar.finish_and_clear();
+    if let Some(e) = write_error.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let runs = read_runs(&rpath)?;
+    write_summary(&opts.out, &manifest, &runs)
+}
+
+/// Wilson score interval of k successes in n at 95 %.
+pub fn wilson(k: u64, n: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (z, nf) = (1.959_963_984_540_054, n as f64);
+    let p = k as f64 / nf;
+    let d = 1.0 + z * z / nf;
+    let c = (p + z * z / (2.0 * nf)) / d;
+    let h = z * (p * (1.0 - p) / nf + z * z / (4.0 * nf * nf)).sqrt() / d;
+    ((c - h).max(0.0), (c + h).min(1.0))
+}
+
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (i, f) = (pos.floor() as usize, pos - pos.floor());
+    let j = (i + 1).min(sorted.len() - 1);
+    Some(sorted[i] + (sorted[j] - sorted[i]) * f)
+}
+
+/// The summary of `runs` (deduplicated by index, in index order).
+pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
+    let mut by_index: BTreeMap<u64, &RunLine> = BTreeMap::new();
+    for r in runs {
+        by_index.entry(r.index).or_insert(r);
+    }
+    let mut counts: BTreeMap<&str, u64> = BTreeMap::new();
+    for o in [
+        "docked",
+        "collided",
+        "missed",
+        "lost_target",
+        "timeout",
+        "error",
+        "panic",
+    ] {
+        counts.insert(o, 0);
+    }
+    let mut errors = Vec::new();
+    for r in by_index.values() {
+        *counts.entry(r.outcome.as_str()).or_insert(0) += 1;
+        if r.outcome == "docked"
+            && let Some(e) = r.docking_error_mm
+        {
+            errors.push(e);
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let n = by_index.len() as u64;
+    let k = counts.get("docked").copied().unwrap_or(0);
+    let (lo, hi) = wilson(k, n);
+    json!({
+        "scene": manifest.scene,
+        "scene_hash": manifest.scene_hash,
+        "master_seed": manifest.master_seed,
+        "prediction": manifest.prediction,
+        "runs_planned": manifest.runs,
+        "runs": n,
+        "outcomes": counts,
+        "success_rate": if n > 0 { k as f64 / n as f64 } else { 0.0 },
+        "success_wilson_95": [lo, hi],
+        "docking_error_mm": {
+            "n": errors.len(),
+            "p50": quantile(&errors, 0.5),
+            "p90": quantile(&errors, 0.9),
+            "p95": quantile(&errors, 0.95),
+            "max": errors.last(),
+        },
+    })
+}
+
+fn write_summary(dir: &Path, manifest: &Manifest, runs: &[RunLine]) -> Result<Value, BatchError> {
+    let s = summary(manifest, runs);
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&s).map_err(|e| io_err(&path, e))? + "\n";
+    write_atomic(&path, text.as_bytes()).map_err(|e| io_err(&path, e))?;
+    Ok(s)
+}
+
+/// Merges shard folders into `out`: the same runs and summary one machine gives.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
+    let mut manifest: Option<Manifest> = None;
+    let mut runs: BTreeMap<u64, RunLine> = BTreeMap::new();
+    for d in dirs {
+        let mpath = d.join("batch.json");
+        let text = fs::read_to_string(&mpath).map_err(|e| io_err(&mpath, e))?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| io_err(&mpath, e))?;
+        if let Some(first) = &manifest {
+            let same = (
+                first.scene_hash.as_str(),
+                first.master_seed,
+                first.runs,
+                first.prediction,
+            ) == (m.scene_hash.as_str(), m.master_seed, m.runs, m.prediction);
+            if !same {
+                return Err(BatchError::Merge(format!(
+                    "{} is scene {} {} seed {} ({} runs), {} is scene {} {} seed {} ({} runs)",
+                    dirs[0].display(),
+                    first.scene,
+                    first.scene_hash,
+                    first.master_seed,
+                    first.runs,
+                    d.display(),
+                    m.scene,
+                    m.scene_hash,
+                    m.master_seed,
+                    m.runs
+                )));
+            }
+        } else {
+            manifest = Some(m.clone());
+        }
+        for r in read_runs(&d.join("runs.jsonl"))? {
+            runs.entry(r.index).or_insert(r);
+        }
+    }
+    let Some(mut m) = manifest else {
+        return Err(BatchError::Merge("no folders given".into()));
+    };
+    m.shard = [0, 1];
+    fs::create_dir_all(out).map_err(|e| io_err(out, format!("cannot create it: {e}")))?;
+    let mpath = out.join("batch.json");
+    let text = serde_json::to_string_pretty(&m).map_err(|e| io_err(&mpath, e))?;
+    write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
+    let mut lines = String::new();
+    for r in runs.values() {
+        lines.push_str(&serde_json::to_string(r).unwrap_or_default());
+        lines.push('\n');
+    }
+    let rpath = out.join("runs.jsonl");
+    write_atomic(&rpath, lines.as_bytes()).map_err(|e| io_err(&rpath, e))?;
+    let all: Vec<RunLine> = runs.into_values().collect();
+    write_summary(out, &m, &all)
+}
+
+/// McNemar's exact two-sided p-value for `b` and `c` discordant pairs.
+pub fn mcnemar_exact(b: u64, c: u64) -> f64 {
+    let n = b + c;
+    if n == 0 {
+        return 1.0;
+    }
+    let k = b.min(c);
+    // 2·P(X ≤ k), X ~ Binomial(n, 1/2), in logs.
+    let ln_fact = |m: u64| (1..=m).map(|i| (i as f64).ln()).sum::<f64>();
+    let ln_n = ln_fact(n);
+    let tail: f64 = (0..=k)
+        .map(|i| (ln_n - ln_fact(i) - ln_fact(n - i) - n as f64 * std::f64::consts::LN_2).exp())
+        .sum();
+    (2.0 * tail).min(1.0)
+}
+
+/// Paired prediction on/off comparison (`docksim compare`): the same runs (seeds, drawn
+/// parameters) with prediction on and off, the table, the paired difference in success
+/// rate with a 95 % interval (Wald on the paired difference) and McNemar's exact test,
+/// and a plot in the style of Fig. 16 for run 0.
+pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> {
+    let arm = |on: bool| BatchOptions {
+        out: opts.out.join(if on { "on" } else { "off" }),
+        prediction: Some(on),
+        ..opts.clone()
+    };
+    run_batch(scene, &arm(true))?;
+    run_batch(scene, &arm(false))?;
+    let on = read_runs(&arm(true).out.join("runs.jsonl"))?;
+    let off = read_runs(&arm(false).out.join("runs.jsonl"))?;
+    let docked = |v: &[RunLine]| -> BTreeMap<u64, bool> {
+        v.iter().map(|r| (r.index, r.outcome == "docked")).collect()
+    };
+    let (a, b) = (docked(&on), docked(&off));
+    let (mut both, mut on_only, mut off_only, mut neither) = (0u64, 0u64, 0u64, 0u64);
+    for (k, &x) in &a {
+        let Some(&y) = b.get(k) else { continue };
+        match (x, y) {
+            (true, true) => both += 1,
+            (true, false) => on_only += 1,
+            (false, true) => off_only += 1,
+            (false, false) => neither += 1,
+        }
+    }
+    let n = both + on_only + off_only + neither;
+    let nf = n.max(1) as f64;
+    let d = (on_only as f64 - off_only as f64) / nf;
+    let var =
+        ((on_only + off_only) as f64 - (on_only as f64 - off_only as f64).powi(2) / nf) / (nf * nf);
+    let half = 1.959_963_984_540_054 * var.max(0.0).sqrt();
+    let p = mcnemar_exact(on_only, off_only);
+    let m = Manifest {
+        scene: scene.name.clone(),
+        scene_hash: scene_hash(scene),
+        master_seed: opts.seed,
+        runs: opts.runs,
+        prediction: Some(true),
+        shard: [0, 1],
+    };
+    let s_on = summary(&m, &on);
+    let s_off = summary(
+        &Manifest {
+            prediction: Some(false),
+            ..m.clone()
+        },
+        &off,
+    );
+    let result = json!({
+        "scene": scene.name,
+        "pairs": n,
+        "prediction_on": s_on,
+        "prediction_off": s_off,
+        "table": { "both_docked": both, "on_only": on_only, "off_only": off_only, "neither": neither },
+        "success_difference": d,
+        "success_difference_95": [d - half, d + half],
+        "mcnemar_exact_p": p,
+    });
+    let path = opts.out.join("compare.json");
+    let text = serde_json::to_string_pretty(&result).map_err(|e| io_err(&path, e))? + "\n";
+    write_atomic(&path, text.as_bytes()).map_err(|e| io_err(&path, e))?;
+    let md = format!(
+        "# Prediction on vs off: scene `{}`, {n} paired runs, master seed {}\n\n\
+         | | off docked | off not docked |\n|---|---|---|\n\
+         | **on docked** | {both} | {on_only} |\n| **on not docked** | {off_only} | {neither} |\n\n\
+         Success with prediction {:.3} (Wilson 95 % {:.3}-{:.3}), without {:.3} ({:.3}-{:.3}).\n\
+         Paired difference {d:+.3} (95 % {:+.3} to {:+.3}, Wald on the paired difference); \
+         McNemar's exact p = {p:.4}.\n",
+        scene.name,
+        opts.seed,
+        s_on["success_rate"].as_f64().unwrap_or(0.0),
+        s_on["success_wilson_95"][0].as_f64().unwrap_or(0.0),
+        s_on["success_wilson_95"][1].as_f64().unwrap_or(0.0),
+        s_off["success_rate"].as_f64().unwrap_or(0.0),
+        s_off["success_wilson_95"][0].as_f64().unwrap_or(0.0),
+        s_off["success_wilson_95"][1].as_f64().unwrap_or(0.0),
+        d - half,
+        d + half,
+    );
+    let mdp = opts.out.join("compare.md");
+    write_atomic(&mdp, md.as_bytes()).map_err(|e| io_err(&mdp, e))?;
+    fig16(scene, opts)?;
+    Ok(result)
+}
+
+/// Fig. 16's picture for run 0: the chaser's O3 Z with prediction on and off against the
+/// gear's true Z (plus H_T, where O3 must be at the lock) and the predicted Z.
+fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
+    let seed = run_seed(opts.seed, 0);
+    let (s, believed, _) = draw_run(scene, seed);
+    let mut source = FrameSource::new(&s, ViewKind::Camera)?;
+    let h_t = s.chaser.as_ref().map_or(0.0, |c| c.mechanism.h_t_mm);
+    let mut recs = Vec::new();
+    for on in [true, false] {
+        let o = EpisodeOptions {
+            prediction: Some(on),
+            seed: Some(seed),
+            keep_frames: false,
+            controller_camera: believed,
+        };
+        let rec = run_episode_with(&s, &o, &mut source)
+            .map_err(|e| BatchError::Option(format!("run 0 for the plot: {e}")))?;
+        recs.push(rec);
+    }
+    let pts = |r: &EpisodeRecord,
+               f: &dyn Fn(&crate::episode::Sample) -> Option<f64>|
+     -> Vec<(f64, f64)> {
+        r.samples
+            .iter()
+            .filter_map(|x| f(x).map(|v| (x.t_s, v)))
+            .collect()
+    };
+    let target = pts(&recs[0], &|x| Some(x.target_true[2] + h_t));
+    let predicted = pts(&recs[0], &|x| x.target_predicted.map(|p| p[2] + h_t));
+    let on = pts(&recs[0], &|x| Some(x.chaser_true[2]));
+    let off = pts(&recs[1], &|x| Some(x.chaser_true[2]));
+    let series = [
+        crate::plot::Series {
+            label: "gear Z + H_T (actual)",
+            points: &target,
+            dashed: false,
+        },
+        crate::plot::Series {
+            label: "gear Z + H_T (predicted)",
+            points: &predicted,
+            dashed: false,
+        },
+        crate::plot::Series {
+            label: "chaser O3, prediction on (track 2)",
+            points: &on,
+            dashed: false,
+        },
+        crate::plot::Series {
+            label: "chaser O3, prediction off (track 1)",
+            points: &off,
+            dashed: false,
+        },
+    ];
+    let path = opts.out.join("fig16_tracks.png");
+    crate::plot::line_plot(
+        &path,
+        &format!(
+            "Fig. 16 style, run 0: on {} / off {}",
+            recs[0].outcome.as_str(),
+            recs[1].outcome.as_str()
+        ),
+        "t (s)",
+        "Z1 (down, mm)",
+        &series,
+    )
+    .map_err(|e| io_err(&path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_matches_known_values() {
+        // 8 of 10: Wilson 95 % [0.490, 0.943].
+        let (lo, hi) = wilson(8, 10);
+        assert!(
+            (lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson(0, 0), (0.0, 1.0));
+        let (lo, hi) = wilson(20, 20);
+        assert!(hi == 1.0 && (lo - 0.8389).abs() < 1e-3, "{lo}");
+    }
+
+    #[test]
+    fn mcnemar_exact_matches_the_binomial() {
+        // b = 9, c = 1: 2·P(X ≤ 1 | n = 10) = 2·11/1024.
+        assert!((mcnemar_exact(9, 1) - 22.0 / 1024.0).abs() < 1e-12);
+        assert_eq!(mcnemar_exact(0, 0), 1.0);
+        assert_eq!(mcnemar_exact(5, 5), 1.0);
+    }
+
+    #[test]
+    fn seeds_are_distinct_and_stable() {
+        let a: Vec<u64> = (0..1000).map(|k| run_seed(7, k)).collect();
+        let set: std::collections::HashSet<_> = a.iter().collect();
+        assert_eq!(set.len(), 1000);
+        assert_eq!(run_seed(7, 3), run_seed(7, 3));
+        assert_ne!(run_seed(7, 3), run_seed(8, 3));
+    }
+
+    #[test]
+    fn shards_partition_the_indices() {
+        assert_eq!(shard_from(Some(2), Some(4)).unwrap(), (2, 4));
+        assert!(shard_from(Some(4), Some(4)).is_err());
+        assert!(shard_from(Some(1), None).is_err());
+    }
+
+    #[test]
+    fn summary_ignores_duplicates_and_wall_time() {
+        let m = Manifest {
+            scene: "s".into(),
+            scene_hash: "h".into(),
+            master_seed: 1,
+            runs: 3,
+            prediction: None,
+            shard: [0, 1],
+        };
+        let line = |i: u64, o: &str, e: Option<f64>, w: f64| RunLine {
+            docking_error_mm: e,
+            wall_s: w,
+            ..RunLine::failed(i, i, true, o, String::new(), json!({}))
+        };
+        let a = vec![
+            line(0, "docked", Some(1.0), 0.1),
+            line(1, "missed", None, 0.2),
+            line(2, "docked", Some(3.0), 0.3),
+        ];
+        let b = vec![
+            line(2, "docked", Some(3.0), 9.0),
+            line(0, "docked", Some(1.0), 8.0),
+            line(1, "missed", None, 7.0),
+            line(1, "missed", None, 7.0),
+        ];
+        assert_eq!(summary(&m, &a), summary(&m, &b));
+        let s = summary(&m, &a);
+        assert_eq!(s["outcomes"]["docked"], 2);
+        assert_eq!(s["docking_error_mm"]["p50"], 2.0);
+    }
+}
