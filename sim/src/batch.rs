@@ -398,6 +398,11 @@ pub fn shard_from(index: Option<u64>, count: Option<u64>) -> Result<(u64, u64), 
 
 /// Runs (or resumes) a batch; returns the summary.
 pub fn run_batch(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> {
+    run_batch_counted(scene, opts).map(|(s, _)| s)
+}
+
+/// [`run_batch`], also returning how many runs this call ran (the rest were resumed).
+pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, usize), BatchError> {
     if opts.runs == 0 {
         return Err(BatchError::Option("--runs must be at least 1".into()));
     }
@@ -499,7 +504,7 @@ pub fn run_batch(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError
         return Err(e);
     }
     let runs = read_runs(&rpath)?;
-    write_summary(&opts.out, &manifest, &runs)
+    Ok((write_summary(&opts.out, &manifest, &runs)?, todo.len()))
 }
 
 /// Wilson score interval of k successes in n at 95 %.

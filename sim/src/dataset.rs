@@ -225,33 +225,31 @@ pub fn label_frame(
     let (px_visib, bbox_visib) = count_tires(visible_pass);
     let (px_all, bbox_obj) = count_tires(unoccluded_pass);
     let (w, h) = (camera.width_px, camera.height_px);
-    let seen = |p: DVec2, tires: &[usize]| -> (f64, f64, u8) {
-        let inside = p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) && p.y < f64::from(h);
-        if !p.is_finite() || !inside {
-            return (0.0, 0.0, 0);
-        }
-        let px = visible_pass.get_pixel(p.x as u32, p.y as u32);
-        let v = if tires.iter().all(|&k| {
-            // A keypoint between two tires (A) is seen when both tires are seen at their
-            // centres; a tire centre when its own tire covers its pixel.
-            let c = camera.project_nav(pose.to_nav(gear.tire_centres()[k]));
-            c.ok()
-                .filter(|c| c.x >= 0.0 && c.y >= 0.0 && c.x < f64::from(w) && c.y < f64::from(h))
-                .is_some_and(|c| {
-                    tire_id_of(visible_pass.get_pixel(c.x as u32, c.y as u32)) == Some(k)
-                })
-        }) || (tires.len() == 1 && tire_id_of(px) == Some(tires[0]))
-        {
-            2
-        } else {
-            1
-        };
-        (p.x, p.y, v)
+    let inside = |p: DVec2| {
+        p.is_finite() && p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) && p.y < f64::from(h)
     };
     let project = |p_gear: DVec3| {
         camera
             .project_nav(pose.to_nav(p_gear))
             .unwrap_or(DVec2::NAN)
+    };
+    // A tire is seen when its own pixels cover its centre's projection.
+    let tire_seen: [bool; 4] = std::array::from_fn(|k| {
+        let c = project(gear.tire_centres()[k]);
+        inside(c) && tire_id_of(visible_pass.get_pixel(c.x as u32, c.y as u32)) == Some(k)
+    });
+    // A keypoint: 0 outside the image, 2 when its tires (both front ones for A) are
+    // seen, else 1.
+    let seen = |p: DVec2, tires: &[usize]| -> (f64, f64, u8) {
+        if !inside(p) {
+            return (0.0, 0.0, 0);
+        }
+        let v = if tires.iter().all(|&k| tire_seen[k]) {
+            2
+        } else {
+            1
+        };
+        (p.x, p.y, v)
     };
     let kp = gear.keypoints();
     let centres = gear.tire_centres();

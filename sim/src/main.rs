@@ -259,18 +259,18 @@ fn run(cli: Cli) -> Result<()> {
                 progress: std::io::stderr().is_terminal(),
             };
             let started = Instant::now();
-            let summary = sim::batch::run_batch(&s, &opts)?;
+            let (summary, ran) = sim::batch::run_batch_counted(&s, &opts)?;
             let wall = started.elapsed().as_secs_f64();
             let n = summary["runs"].as_u64().unwrap_or(0);
             println!(
-                "{} runs: success {:.3} (Wilson 95 % {:.3}-{:.3}), outcomes {}; {:.1} s wall, {:.1} runs/min at --jobs {jobs}",
+                "{} runs: success {:.3} (Wilson 95 % {:.3}-{:.3}), outcomes {}; {ran} run now in {:.1} s wall, {:.1} runs/min at --jobs {jobs}",
                 n,
                 summary["success_rate"].as_f64().unwrap_or(0.0),
                 summary["success_wilson_95"][0].as_f64().unwrap_or(0.0),
                 summary["success_wilson_95"][1].as_f64().unwrap_or(0.0),
                 summary["outcomes"],
                 wall,
-                60.0 * n as f64 / wall.max(1e-9)
+                60.0 * ran as f64 / wall.max(1e-9)
             );
             Ok(())
         }

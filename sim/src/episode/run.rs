@@ -72,16 +72,15 @@ pub fn run_episode(scene: &Scene, opts: &EpisodeOptions) -> Result<EpisodeRecord
     run_episode_with(scene, opts, &mut source)
 }
 
-fn chaser_pose6(o3: DVec3, r: DMat3) -> Pose6 {
+/// O3 and a rotation (gripper → O1) as a [`ChaserPose`] (Rz·Ry·Rx angles).
+fn chaser_pose_of(o3: DVec3, r: DMat3) -> ChaserPose {
     let (yaw, pitch, roll) = glam::DQuat::from_mat3(&r).to_euler(EulerRot::ZYX);
-    [
-        o3.x,
-        o3.y,
-        o3.z,
-        roll.to_degrees(),
-        pitch.to_degrees(),
-        yaw.to_degrees(),
-    ]
+    ChaserPose {
+        position_mm: o3,
+        roll_deg: roll.to_degrees(),
+        pitch_deg: pitch.to_degrees(),
+        yaw_deg: yaw.to_degrees(),
+    }
 }
 
 fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
@@ -94,7 +93,7 @@ fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
     }
 }
 
-fn chaser_cmd6(p: &ChaserPose) -> Pose6 {
+fn chaser_pose6(p: &ChaserPose) -> Pose6 {
     pose6(&GearPose {
         position_mm: p.position_mm,
         roll_deg: p.roll_deg,
@@ -274,15 +273,9 @@ pub fn run_episode_with(
         // A command every command period.
         if step % command_every == 0 {
             // The chaser's own state: its leg encoders through the forward kinematics.
-            let own = tb.chaser_encoder_o3(&own_guess).map(|(o3, r)| {
-                let (yaw, pitch, roll) = glam::DQuat::from_mat3(&r).to_euler(EulerRot::ZYX);
-                ChaserPose {
-                    position_mm: o3,
-                    roll_deg: roll.to_degrees(),
-                    pitch_deg: pitch.to_degrees(),
-                    yaw_deg: yaw.to_degrees(),
-                }
-            });
+            let own = tb
+                .chaser_encoder_o3(&own_guess)
+                .map(|(o3, r)| chaser_pose_of(o3, r));
             if let Some(o) = &own {
                 own_guess = crate::check::chaser_platform_pose(
                     &chaser_cfg,
@@ -301,8 +294,8 @@ pub fn run_episode_with(
                 target_true: pose6(&tb.gear_pose()),
                 target_measured: last_measured.as_ref().map(pose6),
                 target_predicted: chaser.predictor().predict(t).as_ref().map(pose6),
-                chaser_true: chaser_pose6(o3, r),
-                chaser_commanded: chaser_cmd6(&cmd.pose),
+                chaser_true: chaser_pose6(&chaser_pose_of(o3, r)),
+                chaser_commanded: chaser_pose6(&cmd.pose),
                 phase: cmd.phase,
             });
             if cmd.lock {

@@ -84,6 +84,15 @@ impl EffectsProcessor {
         Self::default()
     }
 
+    /// The lens map of `camera`, built once per camera.
+    fn lens_for(&mut self, camera: &Camera) -> Result<&LensMap, RenderError> {
+        match &mut self.lens {
+            Some(l) if l.camera == *camera => {}
+            slot => *slot = Some(LensMap::new(camera)?),
+        }
+        self.lens.as_ref().ok_or(RenderError::NonFinite("lens map"))
+    }
+
     /// The frame `camera` takes: the mean of `subframes` (ideal pinhole renders, the
     /// same size), through the effects, with noise drawn from `seed`. With every effect off
     /// and no distortion a single sub-frame is returned unchanged.
@@ -127,12 +136,7 @@ impl EffectsProcessor {
             }
         }
         if distorted {
-            if self.lens.as_ref().is_none_or(|l| l.camera != *camera) {
-                self.lens = Some(LensMap::new(camera)?);
-            }
-            if let Some(lens) = &self.lens {
-                p = remap(&p, &lens.source);
-            }
+            p = remap(&p, &self.lens_for(camera)?.source);
         }
         if effects.defocus_sigma_px > 0.0 {
             gaussian_blur(&mut p, effects.defocus_sigma_px);
@@ -175,12 +179,7 @@ impl EffectsProcessor {
         if camera.distortion.is_none() {
             return Ok(labels.clone());
         }
-        if self.lens.as_ref().is_none_or(|l| l.camera != *camera) {
-            self.lens = Some(LensMap::new(camera)?);
-        }
-        let Some(lens) = &self.lens else {
-            return Ok(labels.clone());
-        };
+        let lens = self.lens_for(camera)?;
         let (w, h) = labels.dimensions();
         let mut out = RgbaImage::new(w, h);
         for (o, s) in out.pixels_mut().zip(&lens.source) {

@@ -45,8 +45,9 @@ use std::collections::HashMap;
 use controller::gear::{GearGeometry, GearPose};
 use glam::{DMat3, DQuat, DVec3, EulerRot, Quat, Vec3};
 use rapier3d::prelude::{
-    ActiveEvents, ColliderBuilder, ColliderHandle, FixedJointBuilder, Group, ImpulseJointHandle,
-    InteractionGroups, InteractionTestMode, PhysicsWorld, Pose, RigidBodyHandle,
+    ActiveEvents, Collider, ColliderBuilder, ColliderHandle, FixedJointBuilder, Group,
+    ImpulseJointHandle, InteractionGroups, InteractionTestMode, PhysicsWorld, Pose,
+    RigidBodyHandle,
 };
 
 use super::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
@@ -101,6 +102,23 @@ fn to_m(v_mm: DVec3) -> Vec3 {
 
 fn to_mm(v_m: Vec3) -> DVec3 {
     v_m.as_dvec3() * MM_PER_M
+}
+
+/// Attaches collider `c` to `body` and records its name and role for the contact
+/// classification and the renderer.
+fn attach(
+    world: &mut PhysicsWorld,
+    names: &mut HashMap<ColliderHandle, ColliderInfo>,
+    c: Collider,
+    body: RigidBodyHandle,
+    name: String,
+    role: ColliderRole,
+) -> ColliderHandle {
+    let h = world
+        .colliders
+        .insert_with_parent(c, body, &mut world.bodies);
+    names.insert(h, ColliderInfo { name, role });
+    h
 }
 
 /// Why a testbed could not be built.
@@ -333,17 +351,14 @@ impl Testbed {
             .collision_groups(groups(GEAR_GROUP, CHASER_GROUP | GRIPPER_GROUP))
             .active_events(events)
             .build();
-            let h = world
-                .colliders
-                .insert_with_parent(c, target.top(), &mut world.bodies);
-            names.insert(
-                h,
-                ColliderInfo {
-                    name: format!("target.tire.{}", TIRE_NAMES[i]),
-                    role: ColliderRole::Tire(i),
-                },
-            );
-            h
+            attach(
+                &mut world,
+                &mut names,
+                c,
+                target.top(),
+                format!("target.tire.{}", TIRE_NAMES[i]),
+                ColliderRole::Tire(i),
+            )
         });
         let keypoints_top_mm: [DVec3; 3] = gear.keypoints().map(|k| k + drop);
         let markers: [ColliderHandle; 3] = std::array::from_fn(|k| {
@@ -353,17 +368,14 @@ impl Testbed {
                 .collision_groups(groups(MARKER_GROUP, ZONE_GROUP))
                 .active_events(ActiveEvents::COLLISION_EVENTS)
                 .build();
-            let h = world
-                .colliders
-                .insert_with_parent(c, target.top(), &mut world.bodies);
-            names.insert(
-                h,
-                ColliderInfo {
-                    name: format!("target.gear.keypoint_{}", CRADLE_LETTERS[k]),
-                    role: ColliderRole::Keypoint(k),
-                },
-            );
-            h
+            attach(
+                &mut world,
+                &mut names,
+                c,
+                target.top(),
+                format!("target.gear.keypoint_{}", CRADLE_LETTERS[k]),
+                ColliderRole::Keypoint(k),
+            )
         });
 
         // The gripper, on the chaser top body: p_top = Rx(π)·p_O3 + (0, 0, height).
@@ -396,15 +408,13 @@ impl Testbed {
                 .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
                 .active_events(events)
                 .build();
-            cradles[k] = world
-                .colliders
-                .insert_with_parent(c, chaser.top(), &mut world.bodies);
-            names.insert(
-                cradles[k],
-                ColliderInfo {
-                    name: format!("chaser.gripper.cradle_{}", CRADLE_LETTERS[k]),
-                    role: ColliderRole::Cradle(k),
-                },
+            cradles[k] = attach(
+                &mut world,
+                &mut names,
+                c,
+                chaser.top(),
+                format!("chaser.gripper.cradle_{}", CRADLE_LETTERS[k]),
+                ColliderRole::Cradle(k),
             );
             let tol = (g.capture_tolerance_mm / MM_PER_M) as f32;
             let z = ColliderBuilder::cuboid(tol, tol, tol)
@@ -414,15 +424,13 @@ impl Testbed {
                 .collision_groups(groups(ZONE_GROUP, MARKER_GROUP))
                 .active_events(ActiveEvents::COLLISION_EVENTS)
                 .build();
-            zones[k] = world
-                .colliders
-                .insert_with_parent(z, chaser.top(), &mut world.bodies);
-            names.insert(
-                zones[k],
-                ColliderInfo {
-                    name: format!("chaser.gripper.zone_{}", CRADLE_LETTERS[k]),
-                    role: ColliderRole::Zone(k),
-                },
+            zones[k] = attach(
+                &mut world,
+                &mut names,
+                z,
+                chaser.top(),
+                format!("chaser.gripper.zone_{}", CRADLE_LETTERS[k]),
+                ColliderRole::Zone(k),
             );
         }
 
@@ -465,15 +473,13 @@ impl Testbed {
             .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
             .active_events(events)
             .build();
-            let h = world
-                .colliders
-                .insert_with_parent(c, chaser.top(), &mut world.bodies);
-            names.insert(
-                h,
-                ColliderInfo {
-                    name: format!("chaser.gripper.{part}"),
-                    role: ColliderRole::Mechanism,
-                },
+            attach(
+                &mut world,
+                &mut names,
+                c,
+                chaser.top(),
+                format!("chaser.gripper.{part}"),
+                ColliderRole::Mechanism,
             );
         }
 
