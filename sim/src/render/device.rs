@@ -146,7 +146,7 @@ async fn pick_adapter(
     }
     // With no GPU, prefer Mesa's llvmpipe on GL to lavapipe on Vulkan when both are
     // installed and the user named no backend: measured here, a testbed frame takes
-    // 10.3 ms on GL and 13.4 ms on Vulkan (`cargo bench -p sim --bench render`).
+    // 9.5 ms on GL and 12.8 ms on Vulkan (`cargo bench -p sim --bench render`).
     if std::env::var_os("WGPU_BACKEND").is_none() {
         let adapters = instance.enumerate_adapters(backends).await;
         let cpu_only = !adapters.is_empty()
