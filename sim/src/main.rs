@@ -323,6 +323,9 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => {
             let s = Scene::load(&scene)?;
+            // The output folder first: an unwritable one fails before the episode runs.
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
             let opts = sim::episode::EpisodeOptions {
                 prediction: prediction.map(|p| p == OnOff::On),
                 seed,

@@ -483,12 +483,13 @@ fn check_vec(field: &str, v: &[f64; 3]) -> Result<(), SceneIssue> {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// The file could not be read.
-    #[error("{path}: cannot read the scene file: {source}")]
+    #[error("{path}: cannot read the scene file: {reason}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// Why.
-        source: std::io::Error,
+        /// Why (the I/O error's message; not a `source`, so that error chains do not
+        /// repeat it).
+        reason: String,
     },
     /// The JSON is malformed or a field is missing, unknown or of the wrong type.
     #[error("{path}: at `{field}`: {reason}")]
@@ -513,9 +514,9 @@ pub enum SceneError {
 impl Scene {
     /// Reads and validates a scene file.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
             path: path.to_owned(),
-            source,
+            reason: e.to_string(),
         })?;
         Self::parse(&text, path)
     }
