@@ -117,6 +117,9 @@ pub fn summary_line(rec: &EpisodeRecord) -> String {
     if let Some(d) = m.docking_error_mm {
         parts.push(format!("docking error {d:.2} mm"));
     }
+    if let Some(b) = m.blind_s {
+        parts.push(format!("blind {b:.2} s"));
+    }
     parts.push(format!("peak accel {:.1} mm/s²", m.peak_accel_mm_s2));
     if let Some(p) = m.max_prediction_error_mm {
         parts.push(format!("max Z prediction error {p:.1} mm"));
@@ -706,6 +709,8 @@ mod tests {
                 max_prediction_error_true_mm: Some(1.5),
                 frames: 46,
                 frames_located: 45,
+                frames_dropped: 0,
+                blind_s: Some(0.41),
                 collisions: Vec::new(),
             },
             settings: serde_json::json!({"scene": "test", "seed": 1}),
@@ -849,7 +854,7 @@ mod tests {
         let mut rec = record();
         assert_eq!(
             summary_line(&rec),
-            "docked in 11.96 s, docking error 1.20 mm, peak accel 45.6 mm/s², \
+            "docked in 11.96 s, docking error 1.20 mm, blind 0.41 s, peak accel 45.6 mm/s², \
              max Z prediction error 2.1 mm, 45/46 frames located, wall 1.23 s"
         );
         rec.outcome = Outcome::Timeout;
@@ -857,13 +862,14 @@ mod tests {
         rec.metrics.docking_error_mm = None;
         rec.metrics.time_to_dock_s = None;
         rec.metrics.max_prediction_error_mm = None;
+        rec.metrics.blind_s = None;
         let s = summary_line(&rec);
         assert!(
             s.starts_with("timeout at 12.00 s (duration ran out), peak accel"),
             "{s}"
         );
         assert!(
-            !s.contains("docking error") && !s.contains("prediction"),
+            !s.contains("docking error") && !s.contains("prediction") && !s.contains("blind"),
             "{s}"
         );
     }

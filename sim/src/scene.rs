@@ -109,8 +109,17 @@ pub struct GripperConfig {
     /// From the chaser's top joint plane up to the cradles' plane (O3), mm.
     pub height_mm: f64,
     /// Half-width of each cradle's capture zone: a tire within it can be locked, mm
-    /// (paper V-A: the mechanism's 4 mm redundancy).
+    /// (paper V-A: the mechanism's 4 mm redundancy). It sizes the V-groove cradles too.
     pub capture_tolerance_mm: f64,
+    /// A tire pressing its cradle harder than this is a collision, N. Default 140 N: the
+    /// quasi-static contact limit of ISO/TS 15066 (Table A.2, hands and fingers), the
+    /// usual bound for a contact that harms nothing it touches.
+    #[serde(default = "default_contact_force_limit")]
+    pub contact_force_limit_n: f64,
+}
+
+fn default_contact_force_limit() -> f64 {
+    140.0
 }
 
 /// The chaser's docking-mechanism dimensions of paper III-A2, eq. 4 (Fig. 8).
@@ -573,6 +582,10 @@ impl Scene {
             check_vec("chaser.base_position_mm", &c.base_position_mm)?;
             c.platform.validate("chaser.platform")?;
             check_positive("chaser.gripper.height_mm", c.gripper.height_mm)?;
+            check_positive(
+                "chaser.gripper.contact_force_limit_n",
+                c.gripper.contact_force_limit_n,
+            )?;
             check_positive(
                 "chaser.gripper.capture_tolerance_mm",
                 c.gripper.capture_tolerance_mm,

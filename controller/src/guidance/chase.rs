@@ -26,7 +26,7 @@
 
 use glam::DVec3;
 
-use super::plan::{ChasePlan, ChaserPose, Mechanism, Phase, PlanError};
+use super::plan::{ChasePlan, ChaserPose, Mechanism, Phase, PlanError, sight_line_clearance};
 use super::predict::{PosePredictor, PredictorKind, UpdateOutcome};
 use super::speed::{ZProfile, ZState};
 use crate::gear::{GearGeometry, GearPose};
@@ -34,6 +34,23 @@ use crate::gear::{GearGeometry, GearPose};
 /// How far above the planned phase-3 height a chasing command may go, mm (a prediction
 /// that moves between re-plans may leave the profile just above it).
 pub const PHASE3_MARGIN_MM: f64 = 2.0;
+
+/// The chaser's own kinematics, as its controller knows them (its design, not the
+/// world's state): the leg lengths for an O3 pose and the legs' speed limit. With them the
+/// final move is sized to the fastest the legs allow ([`Chaser::with_kinematics`]).
+pub trait OwnKinematics: Send + Sync + std::fmt::Debug {
+    /// The six leg lengths that put O3 at `pose`, mm; `None` when out of reach.
+    fn leg_lengths_mm(&self, pose: &ChaserPose) -> Option<[f64; 6]>;
+    /// The legs' speed limit, mm/s.
+    fn max_leg_speed_mm_s(&self) -> f64;
+}
+
+/// Fraction of the leg speed limit the final move may use at its fastest leg: the rest
+/// is headroom for the docking pose moving with the predicted target during the move.
+pub const FINAL_LEG_SPEED_FRACTION: f64 = 0.8;
+
+/// Shortest final move, s: a few command periods, so the set points resolve it.
+pub const MIN_FINAL_MOVE_S: f64 = 0.1;
 
 /// The chase's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,10 +63,16 @@ pub struct ChaseParams {
     pub pose_period_s: f64,
     /// Arrival speed at phase 3, mm/s (eq. 9-10; paper 20).
     pub phase3_speed_mm_s: f64,
-    /// Mean speed of the final move from phase 3 to 4, mm/s.
+    /// Mean speed of the final move from phase 3 to 4, mm/s, when the chaser has no
+    /// [`OwnKinematics`] to size it from its legs (with one, the move is as short as the
+    /// legs' speed limit allows, [`FINAL_LEG_SPEED_FRACTION`]).
     pub final_speed_mm_s: f64,
-    /// Hold the docking pose this long before locking, s.
+    /// The longest wait at the docking pose for the encoders to arrive before the lock, s
+    /// (the lock closes as soon as they arrive: [`ARRIVED_MM`], [`ARRIVED_DEG`]).
     pub settle_s: f64,
+    /// How long after a command the motion controller reaches it, s: each command is the
+    /// pose for this much later (the command period with set points interpolated over it).
+    pub command_lead_s: f64,
     /// No pose for longer than this during the chase: lost, s.
     pub lost_timeout_s: f64,
     /// How far the foremost point stays below the sight lines to the rear tires during
@@ -133,12 +156,34 @@ pub struct Chaser {
     own: Option<ChaserPose>,
     /// The predicted target the plan in force was made for.
     aim: Option<GearPose>,
+    /// The chaser's own kinematics, when known.
+    kinematics: Option<std::sync::Arc<dyn OwnKinematics>>,
+    /// Frame time of the newest measurement taken in, s.
+    last_taken_s: Option<f64>,
+    /// Measurements dropped because their frame was taken after the final move began.
+    dropped: usize,
+    /// When the final move began (command time), s.
+    catch_started_s: Option<f64>,
+    /// The chaser's own poses (encoders) of the last [`OWN_HISTORY_S`], with their times.
+    own_history: std::collections::VecDeque<(f64, ChaserPose)>,
 }
 
-/// The docking pose counts as reached when the chaser's own pose is this close, mm.
-pub const ARRIVED_MM: f64 = 0.5;
-/// And this close in attitude, degrees.
-pub const ARRIVED_DEG: f64 = 0.1;
+/// How long the chaser keeps its own past poses, s (longer than any solve latency).
+pub const OWN_HISTORY_S: f64 = 2.0;
+
+/// A frame is trusted when the mechanism's top edge F was at least this far below the
+/// sight lines to the rear tires when it was taken, mm: the plan keeps 3 mm
+/// (`sim::check::PLAN_CLEARANCE_MM`), and the sight-line model (F a point, tires circles
+/// in the vertical plane) is exact to about 1 mm for the rear tires off the X1-Z1 plane.
+pub const FRAME_CLEARANCE_MM: f64 = 1.0;
+
+/// The docking pose counts as reached when the chaser's own pose (its encoders) is this
+/// close, mm: a quarter of the mechanism's 4 mm capture envelope (paper V-A), leaving the
+/// rest to the prediction.
+pub const ARRIVED_MM: f64 = 1.0;
+/// And this close in attitude, degrees (1 mm at the 180 mm lever of the platform's top
+/// joints is 0.3°; 0.2° keeps the keypoints inside the same quarter).
+pub const ARRIVED_DEG: f64 = 0.2;
 /// Lever arm that turns an attitude change into leg travel for the final move's length,
 /// mm (about the platform's top joint radius).
 pub const ATTITUDE_LEVER_MM: f64 = 180.0;
@@ -164,8 +209,32 @@ impl Chaser {
             last_plan_error: None,
             own: None,
             aim: None,
+            kinematics: None,
+            last_taken_s: None,
+            dropped: 0,
+            catch_started_s: None,
+            own_history: std::collections::VecDeque::new(),
             p: params,
         }
+    }
+
+    /// The chase with the chaser's own kinematics: the final move is sized from its legs.
+    #[must_use]
+    pub fn with_kinematics(mut self, k: std::sync::Arc<dyn OwnKinematics>) -> Self {
+        self.kinematics = Some(k);
+        self
+    }
+
+    /// Frame time of the newest measurement taken in, s (the start of the blind time).
+    pub fn last_taken_s(&self) -> Option<f64> {
+        self.last_taken_s
+    }
+
+    /// Measurements dropped because their frame was taken after the final move began
+    /// (the rising mechanism hides part of the tires: a partly hidden tire shifts its
+    /// midpoint, paper III-A2).
+    pub fn dropped_measurements(&self) -> usize {
+        self.dropped
     }
 
     /// The predictor (its newest measurement and predictions).
@@ -192,8 +261,18 @@ impl Chaser {
         pose: Option<&GearPose>,
     ) -> Option<UpdateOutcome> {
         let pose = pose?;
+        // A frame the chaser's own body may have hidden part of is not trusted (a partly
+        // hidden tire shifts its midpoint): from its encoders at the frame's time, the
+        // mechanism's top edge F must be clear of the sight lines to both rear tires (the
+        // farther ones, hidden first). Once the final move has begun, a frame with no
+        // encoder reading at its time is dropped.
+        if !self.frame_is_clear(taken_at_s, pose) {
+            self.dropped += 1;
+            return None;
+        }
         let r = self.predictor.update(taken_at_s, pose);
         if r == UpdateOutcome::Accepted {
+            self.last_taken_s = Some(taken_at_s);
             self.accepted += 1;
             self.last_pose_arrival_s = Some(now_s);
             self.fresh = true;
@@ -206,18 +285,80 @@ impl Chaser {
         self.own = pose.filter(ChaserPose::is_finite);
     }
 
-    /// The command at `t_s` (called every command period).
-    pub fn step(&mut self, t_s: f64) -> Command {
-        if !t_s.is_finite() {
+    /// [`Self::own_pose`] read at `now_s`: also kept (for [`OWN_HISTORY_S`]) to know
+    /// where the chaser's body was when each frame was taken.
+    pub fn own_pose_at(&mut self, now_s: f64, pose: Option<ChaserPose>) {
+        self.own_pose(pose);
+        if let Some(o) = self.own
+            && now_s.is_finite()
+        {
+            self.own_history.push_back((now_s, o));
+            while self
+                .own_history
+                .front()
+                .is_some_and(|(t, _)| *t < now_s - OWN_HISTORY_S)
+            {
+                self.own_history.pop_front();
+            }
+        }
+    }
+
+    /// Whether a frame taken at `taken_s` of the gear at `pose` can be trusted. Before the
+    /// final move the plan vouches for it (F is kept below the sight lines). Taken after
+    /// the final move began, it is trusted only if the chaser's own pose at that time (the
+    /// encoder reading nearest before it) kept F at least [`FRAME_CLEARANCE_MM`] below
+    /// both rear tires' sight lines.
+    fn frame_is_clear(&self, taken_s: f64, pose: &GearPose) -> bool {
+        let catching = self
+            .catch_started_s
+            .is_some_and(|t0| taken_s >= t0 - self.p.command_lead_s);
+        let own = self
+            .own_history
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= taken_s + 1e-9)
+            .map(|(_, o)| *o);
+        if !catching {
+            // Phases 1-3: the plan keeps F below the sight lines.
+            return true;
+        }
+        let Some(own) = own else {
+            return false;
+        };
+        let centres = self.p.gear.tire_centres();
+        [centres[2], centres[3]].iter().all(|&c| {
+            sight_line_clearance(
+                &self.p.mechanism,
+                &own,
+                DVec3::ZERO,
+                pose.to_nav(c),
+                self.p.gear.tire_radius_mm,
+            )
+            .is_ok_and(|d| d >= FRAME_CLEARANCE_MM)
+        })
+    }
+
+    /// The command at `now_s` (called every command period): the pose for
+    /// `now_s + command_lead_s`, when the motion controller will have reached it.
+    pub fn step(&mut self, now_s: f64) -> Command {
+        if !now_s.is_finite() {
             return self.last;
         }
+        self.step_at(now_s, now_s + self.p.command_lead_s)
+    }
+
+    /// [`Self::step`] at `now_s`, for the pose at `t_s`.
+    fn step_at(&mut self, now_s: f64, t_s: f64) -> Command {
         let needed = match self.p.predictor {
             PredictorKind::Off => 1,
             _ => 2,
         };
         // Lost: no pose for too long before the blind final move.
         if matches!(self.stage, Stage::Waiting | Stage::Chasing) {
-            let since = self.last_pose_arrival_s.map_or(t_s, |a| t_s - a).max(0.0);
+            let since = self
+                .last_pose_arrival_s
+                .map_or(now_s, |a| now_s - a)
+                .max(0.0);
             if since > self.p.lost_timeout_s {
                 self.stage = Stage::Lost;
             }
@@ -227,11 +368,14 @@ impl Chaser {
                 if self.accepted >= needed {
                     self.stage = Stage::Chasing;
                     self.profile = None;
-                    return self.step(t_s);
+                    return self.step_at(now_s, t_s);
                 }
                 self.last
             }
-            Stage::Chasing => self.chase(t_s),
+            Stage::Chasing => match self.chase(t_s) {
+                Some(c) => c,
+                None => return self.step_at(now_s, t_s),
+            },
             Stage::Catching {
                 t0_s,
                 duration_s,
@@ -246,7 +390,7 @@ impl Chaser {
                 if s >= 1.0 {
                     self.stage = Stage::Docking {
                         at: to,
-                        lock_at_s: t_s + self.p.settle_s,
+                        lock_at_s: now_s + self.p.settle_s,
                     };
                 }
                 Command {
@@ -259,18 +403,19 @@ impl Chaser {
                 // Track the docking pose of the predicted target until the lock.
                 let at = self.predicted_docking(t_s).unwrap_or(at);
                 self.stage = Stage::Docking { at, lock_at_s };
-                // Lock once the chaser's own encoders say it is there (or after the
-                // longest settle): the platform lags its commands.
+                // Lock as soon as the chaser's own encoders say it is where it should be
+                // now (or after the longest settle): no fixed wait.
+                let here = self.predicted_docking(now_s).unwrap_or(at);
                 let arrived = self.own.is_some_and(|o| {
-                    (o.position_mm - at.position_mm).length() < ARRIVED_MM
-                        && (o.roll_deg - at.roll_deg).abs() < ARRIVED_DEG
-                        && (o.pitch_deg - at.pitch_deg).abs() < ARRIVED_DEG
-                        && (o.yaw_deg - at.yaw_deg).abs() < ARRIVED_DEG
+                    (o.position_mm - here.position_mm).length() < ARRIVED_MM
+                        && (o.roll_deg - here.roll_deg).abs() < ARRIVED_DEG
+                        && (o.pitch_deg - here.pitch_deg).abs() < ARRIVED_DEG
+                        && (o.yaw_deg - here.yaw_deg).abs() < ARRIVED_DEG
                 });
                 Command {
                     pose: at,
                     phase: 4,
-                    lock: arrived || t_s >= lock_at_s,
+                    lock: arrived || now_s >= lock_at_s,
                 }
             }
             Stage::Lost | Stage::Infeasible => Command {
@@ -282,6 +427,56 @@ impl Chaser {
             self.last = cmd;
         }
         self.last
+    }
+
+    /// How long the final move from `from` to `to` (Z velocity `v0` at its start) takes:
+    /// with the chaser's kinematics, the shortest with every leg within
+    /// [`FINAL_LEG_SPEED_FRACTION`] of its speed limit along the move's whole path;
+    /// without, at the scene's mean speed.
+    fn final_duration(&self, from: &ChaserPose, to: &ChaserPose, v0: f64) -> f64 {
+        let rise = (from.position_mm - to.position_mm).length();
+        let turn = [
+            from.roll_deg - to.roll_deg,
+            from.pitch_deg - to.pitch_deg,
+            from.yaw_deg - to.yaw_deg,
+        ]
+        .iter()
+        .map(|d| d.abs().to_radians() * ATTITUDE_LEVER_MM)
+        .fold(0.0, f64::max);
+        let fallback = ((rise + turn) / self.p.final_speed_mm_s).max(MIN_FINAL_MOVE_S);
+        let Some(k) = &self.kinematics else {
+            return fallback;
+        };
+        let v_max = k.max_leg_speed_mm_s() * FINAL_LEG_SPEED_FRACTION;
+        if !(v_max > 0.0) {
+            return fallback;
+        }
+        const SAMPLES: usize = 40;
+        // The path's shape depends on its length through v0·T: a few fixed-point passes.
+        let mut t = MIN_FINAL_MOVE_S;
+        for _ in 0..6 {
+            let mut prev: Option<[f64; 6]> = None;
+            let mut rate = 0.0f64; // leg travel per unit of s, mm
+            for i in 0..=SAMPLES {
+                let s = i as f64 / SAMPLES as f64;
+                let Some(l) = k.leg_lengths_mm(&final_move(from, to, v0, t, s)) else {
+                    return fallback;
+                };
+                if let Some(p) = prev {
+                    for leg in 0..6 {
+                        rate = rate.max((l[leg] - p[leg]).abs() * SAMPLES as f64);
+                    }
+                }
+                prev = Some(l);
+            }
+            let need = (rate / v_max).max(MIN_FINAL_MOVE_S);
+            let done = (need - t).abs() < 1e-3;
+            t = need;
+            if done {
+                break;
+            }
+        }
+        if t.is_finite() { t } else { fallback }
     }
 
     /// The plan for the target predicted at `t_s`.
@@ -302,8 +497,8 @@ impl Chaser {
         self.plan_for(t_s).map(|p| p.pose(Phase::Docked))
     }
 
-    /// Phases 1 → 3.
-    fn chase(&mut self, t_s: f64) -> Command {
+    /// Phases 1 → 3; `None` when the final move begins (the caller steps again).
+    fn chase(&mut self, t_s: f64) -> Option<Command> {
         let own = match self.profile {
             // Past its end a profile holds its goal (the commands stop there).
             Some((t0, prof)) if t_s - t0 >= prof.duration_s => ZState {
@@ -321,33 +516,26 @@ impl Chaser {
             self.replan(t_s, own);
         }
         let (Some((t0, prof)), Some(plan)) = (self.profile, self.plan) else {
-            return self.last;
+            return Some(self.last);
         };
         let tau = t_s - t0;
         if self.catch_at_end && tau >= prof.duration_s {
             // Phase 3 reached: the final move to the docking pose predicted for its end.
             let from = self.pose_on_plan(&plan, prof.position(prof.duration_s));
             let dock_now = plan.pose(Phase::Docked);
-            let rise = (from.position_mm - dock_now.position_mm).length();
-            let turn = [
-                from.roll_deg - dock_now.roll_deg,
-                from.pitch_deg - dock_now.pitch_deg,
-                from.yaw_deg - dock_now.yaw_deg,
-            ]
-            .iter()
-            .map(|d| d.abs().to_radians() * ATTITUDE_LEVER_MM)
-            .fold(0.0, f64::max);
-            let duration = ((rise + turn) / self.p.final_speed_mm_s).max(0.05);
+            let v0 = prof.velocity(prof.duration_s);
+            let duration = self.final_duration(&from, &dock_now, v0);
             let end = t_s + duration;
             let to = self.predicted_docking(end).unwrap_or(dock_now);
             self.stage = Stage::Catching {
                 t0_s: t_s,
                 duration_s: duration,
                 from,
-                v0_mm_s: prof.velocity(prof.duration_s),
+                v0_mm_s: v0,
                 to,
             };
-            return self.step(t_s);
+            self.catch_started_s = Some(t_s);
+            return None;
         }
         // Never above the phase-3 height while chasing (it would put F in the sight line
         // and the gripper into the tires): Z1 points down.
@@ -357,11 +545,11 @@ impl Chaser {
             .max(z3 - PHASE3_MARGIN_MM);
         let pose = self.pose_on_plan(&plan, z);
         let phase = phase_of(&plan, z);
-        Command {
+        Some(Command {
             pose,
             phase,
             lock: false,
-        }
+        })
     }
 
     /// Re-plans at `t_s` from the chaser's own Z state.
@@ -513,6 +701,7 @@ mod tests {
             phase3_speed_mm_s: 20.0,
             final_speed_mm_s: 50.0,
             settle_s: 0.05,
+            command_lead_s: 0.0,
             lost_timeout_s: 1.0,
             clearance_mm: 3.0,
             predictor,

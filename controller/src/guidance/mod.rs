@@ -10,7 +10,7 @@ pub mod plan;
 pub mod predict;
 pub mod speed;
 
-pub use chase::{ChaseParams, Chaser, Command, Stage};
+pub use chase::{ChaseParams, Chaser, Command, OwnKinematics, Stage};
 pub use plan::{
     ChasePlan, ChaserPose, Eq4, Mechanism, Phase, PlanError, foremost_point,
     lower_tangent_elevation, sight_line_clearance,

@@ -127,6 +127,11 @@ pub struct Metrics {
     pub frames: usize,
     /// Frames that gave a pose.
     pub frames_located: usize,
+    /// Poses the controller dropped: their frame was taken after the final move began.
+    pub frames_dropped: usize,
+    /// Blind time: from the newest frame the controller used to the lock attempt, s
+    /// (paper V-A: the third stage lasts less than T_s); `None` without a lock attempt.
+    pub blind_s: Option<f64>,
     /// The undesired collisions, in order.
     pub collisions: Vec<ContactEvent>,
 }

@@ -26,8 +26,40 @@ use crate::scene::{Predictor, Scene};
 use crate::world::contacts::ContactKind;
 use crate::world::testbed::{LockResult, Testbed, TestbedError};
 
-/// Longest wait at the docking pose for the chaser's encoders to agree before the lock, s.
-pub const SETTLE_S: f64 = 0.5;
+/// Longest wait at the docking pose for the chaser's encoders to agree before the lock, s
+/// (the lock closes as soon as they do; with the set points' velocity feed-forward they
+/// arrive within a few command periods).
+pub const SETTLE_S: f64 = 0.15;
+
+/// The chaser's own kinematics as its controller knows them (the scene's design values):
+/// the inverse kinematics of its platform and the legs' speed limit.
+#[derive(Debug, Clone)]
+pub struct ChaserKinematics {
+    cfg: crate::scene::ChaserConfig,
+}
+
+impl ChaserKinematics {
+    /// The kinematics of the scene's chaser.
+    pub fn new(cfg: crate::scene::ChaserConfig) -> Self {
+        Self { cfg }
+    }
+}
+
+impl controller::guidance::OwnKinematics for ChaserKinematics {
+    fn leg_lengths_mm(&self, pose: &ChaserPose) -> Option<[f64; 6]> {
+        if !pose.is_finite() {
+            return None;
+        }
+        let p =
+            crate::check::chaser_platform_pose(&self.cfg, pose.position_mm, pose.chaser_to_nav());
+        self.cfg.platform.reachable(&p).ok()?;
+        Some(self.cfg.platform.leg_lengths(&p))
+    }
+
+    fn max_leg_speed_mm_s(&self) -> f64 {
+        self.cfg.platform.max_leg_speed_mm_s
+    }
+}
 
 /// Frames kept for the contact sheet.
 pub const KEPT_FRAMES: usize = 12;
@@ -158,6 +190,7 @@ pub fn run_episode_with(
         phase3_speed_mm_s: ctl.phase3_speed_mm_s,
         final_speed_mm_s: ctl.final_speed_mm_s,
         settle_s: SETTLE_S,
+        command_lead_s: ctl.command_period_s,
         lost_timeout_s: ctl.lost_target_timeout_s,
         clearance_mm: crate::check::PLAN_CLEARANCE_MM,
         predictor: predictor.kind(),
@@ -165,7 +198,10 @@ pub fn run_episode_with(
             position_mm: tb.home_o3(),
             ..ChaserPose::default()
         },
-    });
+    })
+    .with_kinematics(std::sync::Arc::new(ChaserKinematics::new(
+        chaser_cfg.clone(),
+    )));
     let motion = target_cfg.motion.realize(episode.seed);
     let rest = target_cfg.rest_pose();
     let dt = tb.timing().dt_s;
@@ -185,6 +221,7 @@ pub fn run_episode_with(
     let mut outcome: Option<(Outcome, String)> = None;
     let mut docking_errors = None;
     let mut time_to_dock = None;
+    let mut blind_s: Option<f64> = None;
     let mut last_measured: Option<GearPose> = None;
     let mut previous_pose: Option<GearPose> = None;
     let mut command_rejections = 0usize;
@@ -195,6 +232,9 @@ pub fn run_episode_with(
         ..ChaserPose::default()
     };
     let (mut set_from, mut set_to, mut set_step) = (start_pose, start_pose, 0u64);
+    // The set point's leg speeds over the current command period (feed-forward).
+    let mut set_velocity: Option<[f64; 6]> = None;
+    let kin = ChaserKinematics::new(chaser_cfg.clone());
 
     for step in 0..n_steps {
         let t = tb.time_s();
@@ -283,11 +323,20 @@ pub fn run_episode_with(
                     o.chaser_to_nav(),
                 );
             }
-            chaser.own_pose(own);
+            chaser.own_pose_at(t, own);
             let cmd = chaser.step(t);
             set_from = set_to;
             set_to = cmd.pose;
             set_step = step;
+            {
+                use controller::guidance::OwnKinematics;
+                set_velocity = match (kin.leg_lengths_mm(&set_from), kin.leg_lengths_mm(&set_to)) {
+                    (Some(a), Some(b)) => Some(std::array::from_fn(|leg| {
+                        (b[leg] - a[leg]) / ctl.command_period_s
+                    })),
+                    _ => None,
+                };
+            }
             let (o3, r) = tb.o3();
             samples.push(Sample {
                 t_s: t,
@@ -295,10 +344,12 @@ pub fn run_episode_with(
                 target_measured: last_measured.as_ref().map(pose6),
                 target_predicted: chaser.predictor().predict(t).as_ref().map(pose6),
                 chaser_true: chaser_pose6(&chaser_pose_of(o3, r)),
-                chaser_commanded: chaser_pose6(&cmd.pose),
+                // The set point due now (each command is the pose one period ahead).
+                chaser_commanded: chaser_pose6(&set_from),
                 phase: cmd.phase,
             });
             if cmd.lock {
+                blind_s = chaser.last_taken_s().map(|f| t - f);
                 let lock = tb.try_lock();
                 match lock {
                     LockResult::Locked { errors_mm } => {
@@ -358,7 +409,8 @@ pub fn run_episode_with(
         // command to the new one over one command period (a first-order hold).
         let f = ((step - set_step) as f64 / command_every as f64).min(1.0);
         let sp = lerp_pose(&set_from, &set_to, f);
-        match tb.command_chaser(sp.position_mm, sp.chaser_to_nav()) {
+        let ff = if f < 1.0 { set_velocity } else { None };
+        match tb.command_chaser_moving(sp.position_mm, sp.chaser_to_nav(), ff) {
             Ok(leg) if leg.is_clamped() => commands_clamped += 1,
             Ok(_) => {}
             Err(_) => command_rejections += 1,
@@ -397,7 +449,7 @@ pub fn run_episode_with(
             episode.duration_s
         ),
     ));
-    let metrics = metrics(
+    let mut metrics = metrics(
         &samples,
         &frames,
         &predictions,
@@ -406,6 +458,8 @@ pub fn run_episode_with(
         time_to_dock,
         ctl.command_period_s,
     );
+    metrics.blind_s = blind_s;
+    metrics.frames_dropped = chaser.dropped_measurements();
     let settings = json!({
         "scene": scene.name,
         "seed": episode.seed,
@@ -481,6 +535,8 @@ fn metrics(
         }),
         frames: frames.len(),
         frames_located: frames.iter().filter(|f| f.located).count(),
+        frames_dropped: 0,
+        blind_s: None,
         collisions,
     }
 }

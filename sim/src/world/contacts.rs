@@ -139,6 +139,20 @@ pub struct Collector {
     /// Solid contacts between the vehicles that started but have pushed no force yet (a
     /// contact starts within Rapier's prediction distance, before the surfaces touch).
     pending: Vec<RawStart>,
+    /// A seated tire pressing its own cradle harder than this is a collision, N
+    /// (`None`: no limit).
+    force_limit_n: Option<f64>,
+}
+
+impl Collector {
+    /// A collector that scores a seated tire pressing its cradle above `limit_n` as a
+    /// collision.
+    pub fn with_force_limit(limit_n: f64) -> Self {
+        Self {
+            force_limit_n: Some(limit_n),
+            ..Self::default()
+        }
+    }
 }
 
 impl Collector {
@@ -243,7 +257,15 @@ impl Collector {
         let (sensors, solids): (Vec<RawStart>, Vec<RawStart>) =
             starts.into_iter().partition(|s| s.sensor);
         self.pending.extend(solids);
-        let (events, done) = classify(t_s, &sensors, &self.pending, &raw.forces, names, seated);
+        let (events, done) = classify(
+            t_s,
+            &sensors,
+            &self.pending,
+            &raw.forces,
+            names,
+            seated,
+            self.force_limit_n.unwrap_or(f64::INFINITY),
+        );
         self.pending = self
             .pending
             .iter()
@@ -266,6 +288,7 @@ fn classify(
     forces: &[(ColliderHandle, ColliderHandle, f32)],
     names: &HashMap<ColliderHandle, ColliderInfo>,
     seated: [bool; 3],
+    force_limit_n: f64,
 ) -> (Vec<ContactEvent>, Vec<bool>) {
     // Target side first; `None` unless one collider is on each side.
     let sides = |s: &RawStart| {
@@ -313,8 +336,10 @@ fn classify(
             if let (ColliderRole::Tire(tire), ColliderRole::Cradle(k)) = (t.role, c.role)
                 && tire_keypoint(tire) == k
                 && seated[k]
+                && force_n <= force_limit_n
             {
-                // A seated tire on its own cradle: wait (it may push on after leaving).
+                // A seated tire guided by its own cradle within the force limit: wait (it
+                // may push on after leaving the zone, or harder).
                 return false;
             }
             out.push(event(s, ContactKind::UndesiredCollision, t, c, force_n));
@@ -376,7 +401,7 @@ mod tests {
         let forces = [(h(0), h(1), 2.0), (h(1), h(0), 1.0)];
         let (sensors, solids): (Vec<RawStart>, Vec<RawStart>) =
             starts.into_iter().partition(|s| s.sensor);
-        let (ev, done) = classify(0.5, &sensors, &solids, &forces, &names, [false; 3]);
+        let (ev, done) = classify(0.5, &sensors, &solids, &forces, &names, [false; 3], 140.0);
         assert_eq!(done, [true]);
         assert_eq!(ev.len(), 2);
         // Sorted by names: keypoint_b < tire.rear_b.
@@ -387,11 +412,17 @@ mod tests {
         assert!((ev[1].relative_speed_mm_s - 10.0).abs() < 1e-4);
         // No force yet: still pending (the tire-leg pair carries none here).
         let with_leg = [solids[0], start(h(0), h(4), false)];
-        let (ev, done) = classify(0.5, &[], &with_leg, &forces, &names, [false; 3]);
+        let (ev, done) = classify(0.5, &[], &with_leg, &forces, &names, [false; 3], 140.0);
         assert_eq!((ev.len(), done), (1, vec![true, false]));
-        // A seated tire on its own cradle is no collision.
-        let (ev, done) = classify(0.5, &[], &solids, &forces, &names, [false, true, false]);
+        // A seated tire on its own cradle is no collision, within the force limit.
+        let seated = [false, true, false];
+        let (ev, done) = classify(0.5, &[], &solids, &forces, &names, seated, 140.0);
         assert!(ev.is_empty());
         assert_eq!(done, [false]);
+        // Pressing harder than the limit (3 N here against 2.5 N) is one.
+        let (ev, done) = classify(0.5, &[], &solids, &forces, &names, seated, 2.5);
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].kind, ContactKind::UndesiredCollision);
+        assert_eq!(done, [true]);
     }
 }

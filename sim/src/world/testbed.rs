@@ -24,9 +24,20 @@
 //! # Payloads
 //!
 //! The gear and the gripper are colliders attached to the two top bodies, with zero density:
-//! they add no mass, so the rigs' tuned 1 mm step (9.6 %, 14 ms) is untouched. Each cradle
-//! is a cuboid pedestal from the top plate up to 1 mm ([`CRADLE_CLEARANCE_MM`]) below where
-//! its tire's bottom sits when docked (O3 `h_t_mm` below O2). Each cradle has a capture zone:
+//! they add no mass, so the rigs' tuned 1 mm step (9.6 %, 14 ms) is untouched.
+//!
+//! Each cradle is a V-groove across the tire's rolling direction (X): two faces at 30°
+//! from the horizontal whose perpendicular clearance to the docked tire (O3 `h_t_mm` below
+//! O2) is e·cos 30°, e = `capture_tolerance_mm` (the paper's 4 mm redundancy, V-A), so the
+//! tire meets the faces when it is e low along Z (or 1.7·e off along X), and two cheeks e
+//! beside the tires' outer sides (the front cradle spans both front tires), their top
+//! edges flared by a 45° lead-in (3 mm). Per axis: X ±e (the lock's zone; the V faces
+//! stand 1.7·e off), Y ±e (the cheeks), Z down e (the V's seat), Z up e (the lock's
+//! zone). A shallow V keeps the cradles low: the phase-3 tilt raises the rear ones toward
+//! the rear tires. A tire touching its own cradle while
+//! its keypoint is in the zone is being guided (not a collision) unless the contact force
+//! exceeds the gripper's `contact_force_limit_n`; any other touch is a collision.
+//! Each cradle has a capture zone:
 //! a cuboid sensor of half-size `capture_tolerance_mm` centred where its keypoint (A, B, C)
 //! sits when docked; a tiny solid marker ball at each keypoint on the gear (seen only by the
 //! zones) makes the sensor intersection exact. Collision groups keep everything else apart:
@@ -58,8 +69,17 @@ use crate::check::{
 };
 use crate::scene::{ChaserConfig, Scene, TargetConfig};
 
-/// Gap between a docked tire's bottom and its cradle's top, mm.
-pub const CRADLE_CLEARANCE_MM: f64 = 1.0;
+/// Thickness of a cradle's V faces and cheeks, mm.
+const CRADLE_WALL_MM: f64 = 4.0;
+/// Width of the 45° chamfer on a cheek's inner top edge, mm.
+const CRADLE_CHAMFER_MM: f64 = 3.0;
+/// Angle of a cradle's V faces from the horizontal, degrees. A shallow V keeps the cradle
+/// low (the phase-3 tilt raises the rear cradles toward the rear tires): at 30° the faces
+/// stand e/tan 30° = 1.7·e off along X, so the lock's zone (±e) is the X envelope.
+const V_FACE_ANGLE_DEG: f64 = 30.0;
+/// How far a V face runs past the tangent point of the tire's clearance circle, mm: a
+/// tire anywhere in the envelope meets a face, not its edge.
+const V_FACE_MARGIN_MM: f64 = 4.0;
 /// Thickness of the mechanism's slab above its bottom plane (O3), mm.
 const MECHANISM_SLAB_MM: f64 = 4.0;
 /// Thickness (along X) of the mechanism's front wall, mm.
@@ -386,36 +406,98 @@ impl Testbed {
         let zone_centres_top_mm: [DVec3; 3] =
             gear.keypoints().map(|k| o3_to_top(k - DVec3::Z * h_t));
         let plate_top_mm: f64 = 10.0; // the rig's top-plate disc spans 0..10 mm of the top frame
-        let cradle_top = g.height_mm + h_t - r_tire - CRADLE_CLEARANCE_MM;
+        // V-groove cradles (module docs): faces at θ from the horizontal whose perpendicular
+        // clearance to the docked tire is e·cos θ, so the tire meets them e (the capture
+        // envelope) low; cheeks e beside the tires' sides.
+        let e = g.capture_tolerance_mm;
+        let theta = V_FACE_ANGLE_DEG.to_radians();
+        let c_perp = e * theta.cos();
+        let apex_depth = (r_tire + c_perp) / theta.cos();
+        // Along each face: to the tangent point of the tire's clearance circle, and on.
+        let face_len = (r_tire + c_perp) * theta.tan() + V_FACE_MARGIN_MM;
+        let cradle_top = g.height_mm + h_t - apex_depth;
         let mut cradles = [ColliderHandle::invalid(); 3];
         let mut zones = [ColliderHandle::invalid(); 3];
+        let gripper_groups = groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP);
         for k in 0..3 {
             let centre = zone_centres_top_mm[k];
-            let half_y = if k == 0 {
-                gear.front_tire_spacing_mm / 2.0 + gear.tire_width_mm / 2.0 + 5.0
+            let inner_half_y = if k == 0 {
+                gear.front_tire_spacing_mm / 2.0 + gear.tire_width_mm / 2.0 + e
             } else {
-                gear.tire_width_mm / 2.0 + 5.0
+                gear.tire_width_mm / 2.0 + e
             };
-            let bottom = plate_top_mm.min(cradle_top - 2.0);
-            let half = DVec3::new(20.0, half_y, (cradle_top - bottom) / 2.0) / MM_PER_M;
-            let c = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
-                .translation(to_m(DVec3::new(
-                    centre.x,
-                    centre.y,
-                    (cradle_top + bottom) / 2.0,
-                )))
-                .density(0.0)
-                .collision_groups(groups(GRIPPER_GROUP, TARGET_GROUP | GEAR_GROUP))
-                .active_events(events)
-                .build();
-            cradles[k] = attach(
-                &mut world,
-                &mut names,
-                c,
-                chaser.top(),
-                format!("chaser.gripper.cradle_{}", CRADLE_LETTERS[k]),
-                ColliderRole::Cradle(k),
-            );
+            let apex = DVec3::new(centre.x, centre.y, centre.z - apex_depth);
+            let t = CRADLE_WALL_MM;
+            // (part, centre, half extents, rotation about y then x) in the top frame.
+            let s2 = std::f64::consts::FRAC_1_SQRT_2;
+            let mut parts: Vec<(&str, DVec3, DVec3, Quat)> = Vec::new();
+            for (side, sign) in [("v_front", -1.0), ("v_rear", 1.0)] {
+                // Up the face from the apex, and the face's normal toward the tire.
+                let up = DVec3::new(sign * theta.cos(), 0.0, theta.sin());
+                let normal = DVec3::new(-sign * theta.sin(), 0.0, theta.cos());
+                let mid = apex + up * (face_len / 2.0) - normal * (t / 2.0);
+                let angle = if sign < 0.0 { theta } else { -theta } as f32;
+                parts.push((
+                    side,
+                    mid,
+                    DVec3::new(face_len / 2.0, inner_half_y, t / 2.0),
+                    Quat::from_rotation_y(angle),
+                ));
+            }
+            // Cheeks beside the tires, from the apex up to the faces' top, their inner
+            // top edges chamfered at 45°.
+            let x_half = face_len * theta.cos() + t;
+            let cheek_top = apex.z + face_len * theta.sin();
+            for (side, sign) in [("cheek_left", -1.0), ("cheek_right", 1.0)] {
+                let y = centre.y + sign * (inner_half_y + t / 2.0);
+                let z0 = apex.z - t;
+                parts.push((
+                    side,
+                    DVec3::new(centre.x, y, (z0 + cheek_top) / 2.0),
+                    DVec3::new(x_half, t / 2.0, (cheek_top - z0) / 2.0),
+                    Quat::IDENTITY,
+                ));
+                // A lead-in lip flaring out at 45° from the cheek's inner top edge.
+                let len = CRADLE_CHAMFER_MM * std::f64::consts::SQRT_2;
+                let edge = DVec3::new(centre.x, y - sign * t / 2.0, cheek_top);
+                let dir = DVec3::new(0.0, sign * s2, s2);
+                let out = DVec3::new(0.0, sign * s2, -s2);
+                let roll = if sign < 0.0 { -45f32 } else { 45f32 };
+                parts.push((
+                    "chamfer",
+                    edge + dir * (len / 2.0) + out * (t / 2.0),
+                    DVec3::new(x_half, len / 2.0, t / 2.0),
+                    Quat::from_rotation_x(roll.to_radians()),
+                ));
+            }
+            // A pedestal from the plate up to under the apex.
+            let bottom = plate_top_mm.min(apex.z - 4.0);
+            parts.push((
+                "pedestal",
+                DVec3::new(centre.x, centre.y, (bottom + apex.z - 3.0) / 2.0),
+                DVec3::new(10.0, inner_half_y, (apex.z - 3.0 - bottom) / 2.0),
+                Quat::IDENTITY,
+            ));
+            for (i, (part, mid, half, rot)) in parts.into_iter().enumerate() {
+                let half = half / MM_PER_M;
+                let c = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
+                    .position(Pose::from_parts(to_m(mid), rot))
+                    .density(0.0)
+                    .collision_groups(gripper_groups)
+                    .active_events(events)
+                    .build();
+                let h = attach(
+                    &mut world,
+                    &mut names,
+                    c,
+                    chaser.top(),
+                    format!("chaser.gripper.cradle_{}.{part}", CRADLE_LETTERS[k]),
+                    ColliderRole::Cradle(k),
+                );
+                if i == 0 {
+                    cradles[k] = h;
+                }
+            }
             let tol = (g.capture_tolerance_mm / MM_PER_M) as f32;
             let z = ColliderBuilder::cuboid(tol, tol, tol)
                 .translation(to_m(centre))
@@ -483,6 +565,7 @@ impl Testbed {
             );
         }
 
+        let force_limit_n = chaser_cfg.gripper.contact_force_limit_n;
         Ok(Self {
             world,
             target,
@@ -499,7 +582,7 @@ impl Testbed {
             markers,
             zone_centres_top_mm,
             keypoints_top_mm,
-            collector: Collector::default(),
+            collector: Collector::with_force_limit(force_limit_n),
             lock: None,
         })
     }
@@ -570,9 +653,20 @@ impl Testbed {
         o3_nav_mm: DVec3,
         rotation_nav: DMat3,
     ) -> Result<LegCommand, TestbedError> {
+        self.command_chaser_moving(o3_nav_mm, rotation_nav, None)
+    }
+
+    /// [`Self::command_chaser`] with the legs' speeds of the set point's motion (mm/s, the
+    /// motion controller's velocity feed-forward; `None` is zero).
+    pub fn command_chaser_moving(
+        &mut self,
+        o3_nav_mm: DVec3,
+        rotation_nav: DMat3,
+        leg_velocity_mm_s: Option<[f64; 6]>,
+    ) -> Result<LegCommand, TestbedError> {
         let pose = chaser_platform_pose(&self.chaser_cfg, o3_nav_mm, rotation_nav);
         self.chaser
-            .set_pose_target(&mut self.world.impulse_joints, &pose, None)
+            .set_pose_target(&mut self.world.impulse_joints, &pose, leg_velocity_mm_s)
             .map_err(|source| TestbedError::Platform {
                 platform: "chaser",
                 source,
