@@ -95,14 +95,58 @@ fn draw(d: &Option<Dist>, rng: &mut ChaCha8Rng) -> Option<f64> {
     })
 }
 
-/// Run `seed`'s scene (drawn from `scene.randomize`), the controller's camera (with the
-/// calibration error) and the values drawn.
-pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
+/// Most draws tried for one run before it is recorded as refused.
+pub const MAX_REDRAWS: u32 = 20;
+
+/// What a run's draw changes besides its scene: the controller's camera (with the
+/// calibration error), the camera's mount error and the encoder noise.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunDraw {
+    /// The camera the controller believes.
+    pub believed: Option<Camera>,
+    /// The camera's true pose against the nominal mount: offset (mm), rotation.
+    pub mount_error: Option<(glam::DVec3, glam::DMat3)>,
+    /// Leg-encoder noise σ, mm.
+    pub encoder_sigma_mm: f64,
+}
+
+/// Run `seed`'s scene (drawn from `scene.randomize`), what else the draw changes, and
+/// the values drawn. A draw that `docksim check` refuses (say two tires' images touch at
+/// the start) is drawn again, from the next stream, up to [`MAX_REDRAWS`] times: the
+/// values say how many were redrawn (`redraws`); `Err` when none passed.
+pub fn draw_run(scene: &Scene, seed: u64) -> Result<(Scene, RunDraw, Value), (Value, String)> {
+    let mut last = String::new();
+    for attempt in 0..MAX_REDRAWS {
+        let (s, draw, mut values) = draw_once(scene, seed, attempt);
+        match crate::check::check(&s) {
+            Ok(_) => {
+                if let Value::Object(m) = &mut values
+                    && scene.randomize.is_some()
+                {
+                    m.insert("redraws".into(), json!(attempt));
+                }
+                return Ok((s, draw, values));
+            }
+            Err(e) if scene.randomize.is_some() => last = e.to_string(),
+            Err(e) => return Err((values, e.to_string())),
+        }
+    }
+    Err((
+        json!({ "redraws": MAX_REDRAWS }),
+        format!("{MAX_REDRAWS} draws refused by the scene check, the last: {last}"),
+    ))
+}
+
+fn draw_once(scene: &Scene, seed: u64, attempt: u32) -> (Scene, RunDraw, Value) {
     let mut s = scene.clone();
+    if let Some(e) = s.episode.as_mut() {
+        e.seed = seed;
+    }
     let Some(r) = scene.randomize else {
-        return (s, None, json!({}));
+        return (s, RunDraw::default(), json!({}));
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(u64::from(attempt));
     let mut drawn = serde_json::Map::new();
     if let Some(t) = s.target.as_mut() {
         let amp = draw(&r.amplitude_scale, &mut rng);
@@ -122,6 +166,9 @@ pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
                 sine.phase_deg += draw(&r.phase_offset_deg, &mut rng).unwrap_or(0.0);
             }
         }
+        if let Some(tb) = m.turbulence.as_mut() {
+            *tb = tb.scaled(amp.unwrap_or(1.0), freq.unwrap_or(1.0));
+        }
         if let Some(a) = amp {
             drawn.insert("amplitude_scale".into(), json!(a));
         }
@@ -136,7 +183,7 @@ pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
             drawn.insert("start_offset_mm".into(), json!([dx, dy]));
         }
     }
-    let mut believed = None;
+    let mut out = RunDraw::default();
     if r.focal_error_pct.is_some() || r.principal_error_px.is_some() {
         let mut c = s.camera;
         let f = draw(&r.focal_error_pct, &mut rng).unwrap_or(0.0);
@@ -146,7 +193,7 @@ pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
         c.fy_px *= 1.0 + f / 100.0;
         c.cx_px += dx;
         c.cy_px += dy;
-        believed = Some(c);
+        out.believed = Some(c);
         drawn.insert("focal_error_pct".into(), json!(f));
         drawn.insert("principal_error_px".into(), json!([dx, dy]));
     }
@@ -158,10 +205,23 @@ pub fn draw_run(scene: &Scene, seed: u64) -> (Scene, Option<Camera>, Value) {
         c.solve_latency_s = v;
         drawn.insert("solve_latency_s".into(), json!(v));
     }
-    if let Some(e) = s.episode.as_mut() {
-        e.seed = seed;
+    if r.mount_rotation_deg.is_some() || r.mount_offset_mm.is_some() {
+        let rot: [f64; 3] =
+            std::array::from_fn(|_| draw(&r.mount_rotation_deg, &mut rng).unwrap_or(0.0));
+        let off: [f64; 3] =
+            std::array::from_fn(|_| draw(&r.mount_offset_mm, &mut rng).unwrap_or(0.0));
+        let m = glam::DMat3::from_rotation_z(rot[2].to_radians())
+            * glam::DMat3::from_rotation_y(rot[1].to_radians())
+            * glam::DMat3::from_rotation_x(rot[0].to_radians());
+        out.mount_error = Some((glam::DVec3::from_array(off), m));
+        drawn.insert("mount_rotation_deg".into(), json!(rot));
+        drawn.insert("mount_offset_mm".into(), json!(off));
     }
-    (s, believed, Value::Object(drawn))
+    if let Some(v) = draw(&r.encoder_sigma_mm, &mut rng) {
+        out.encoder_sigma_mm = v;
+        drawn.insert("encoder_sigma_mm".into(), json!(v));
+    }
+    (s, out, Value::Object(drawn))
 }
 
 /// One line of `runs.jsonl`.
@@ -189,6 +249,9 @@ pub struct RunLine {
     pub frames_located: usize,
     /// Undesired collisions.
     pub collisions: usize,
+    /// Blind time before the lock attempt, s.
+    #[serde(default)]
+    pub blind_s: Option<f64>,
     /// The values drawn for this run.
     pub params: Value,
     /// Wall time, s (not in the summary).
@@ -215,6 +278,7 @@ impl RunLine {
             frames: rec.metrics.frames,
             frames_located: rec.metrics.frames_located,
             collisions: rec.metrics.collisions.len(),
+            blind_s: rec.metrics.blind_s,
             params,
             wall_s: rec.wall_s,
         }
@@ -240,6 +304,7 @@ impl RunLine {
             frames: 0,
             frames_located: 0,
             collisions: 0,
+            blind_s: None,
             params,
             wall_s: 0.0,
         }
@@ -255,7 +320,13 @@ pub fn run_one(
     source: &mut Option<FrameSource>,
 ) -> RunLine {
     let seed = run_seed(master, index);
-    let (s, believed, params) = draw_run(scene, seed);
+    let (s, rd, params) = match draw_run(scene, seed) {
+        Ok(d) => d,
+        Err((params, reason)) => {
+            let pred_on = prediction.unwrap_or(true);
+            return RunLine::failed(index, seed, pred_on, "refused", reason, params);
+        }
+    };
     let pred_on = match prediction {
         Some(p) => p,
         None => s
@@ -275,7 +346,9 @@ pub fn run_one(
         prediction,
         seed: Some(seed),
         keep_frames: false,
-        controller_camera: believed,
+        controller_camera: rd.believed,
+        mount_error: rd.mount_error,
+        encoder_sigma_mm: rd.encoder_sigma_mm,
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         run_episode_with(&s, &opts, src)
@@ -543,21 +616,29 @@ pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
         "missed",
         "lost_target",
         "timeout",
+        "refused",
         "error",
         "panic",
     ] {
         counts.insert(o, 0);
     }
     let mut errors = Vec::new();
+    let mut blind = Vec::new();
+    let mut redraws = 0u64;
     for r in by_index.values() {
         *counts.entry(r.outcome.as_str()).or_insert(0) += 1;
-        if r.outcome == "docked"
-            && let Some(e) = r.docking_error_mm
-        {
-            errors.push(e);
+        redraws += r.params.get("redraws").and_then(Value::as_u64).unwrap_or(0);
+        if r.outcome == "docked" {
+            if let Some(e) = r.docking_error_mm {
+                errors.push(e);
+            }
+            if let Some(b) = r.blind_s {
+                blind.push(b);
+            }
         }
     }
     errors.sort_by(f64::total_cmp);
+    blind.sort_by(f64::total_cmp);
     let n = by_index.len() as u64;
     let k = counts.get("docked").copied().unwrap_or(0);
     let (lo, hi) = wilson(k, n);
@@ -577,6 +658,14 @@ pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
             "p90": quantile(&errors, 0.9),
             "p95": quantile(&errors, 0.95),
             "max": errors.last(),
+        },
+        "redrawn_draws": redraws,
+        "blind_s_docked": {
+            "n": blind.len(),
+            "p50": quantile(&blind, 0.5),
+            "p90": quantile(&blind, 0.9),
+            "p95": quantile(&blind, 0.95),
+            "max": blind.last(),
         },
     })
 }
@@ -753,7 +842,8 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> 
 /// gear's true Z (plus H_T, where O3 must be at the lock) and the predicted Z.
 fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
     let seed = run_seed(opts.seed, 0);
-    let (s, believed, _) = draw_run(scene, seed);
+    let (s, rd, _) = draw_run(scene, seed)
+        .map_err(|(_, reason)| BatchError::Option(format!("run 0 for the plot: {reason}")))?;
     let mut source = FrameSource::new(&s, ViewKind::Camera)?;
     let h_t = s.chaser.as_ref().map_or(0.0, |c| c.mechanism.h_t_mm);
     let mut recs = Vec::new();
@@ -762,7 +852,9 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
             prediction: Some(on),
             seed: Some(seed),
             keep_frames: false,
-            controller_camera: believed,
+            controller_camera: rd.believed,
+            mount_error: rd.mount_error,
+            encoder_sigma_mm: rd.encoder_sigma_mm,
         };
         let rec = run_episode_with(&s, &o, &mut source)
             .map_err(|e| BatchError::Option(format!("run 0 for the plot: {e}")))?;

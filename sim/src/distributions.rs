@@ -69,8 +69,16 @@ pub struct Randomize {
     pub principal_error_px: Option<Dist>,
     /// Gaussian pixel noise σ, grey levels.
     pub pixel_sigma: Option<Dist>,
-    /// The solve latency, s.
+    /// The solve latency, s (every draw at most the scene's T_s: the solve finishes
+    /// before the next frame, paper V-A).
     pub solve_latency_s: Option<Dist>,
+    /// The camera's rotation against its nominal mount, degrees (drawn per axis): the
+    /// controller still believes the nominal mount (an extrinsic calibration error).
+    pub mount_rotation_deg: Option<Dist>,
+    /// The camera's offset from its nominal mount, mm (drawn per axis).
+    pub mount_offset_mm: Option<Dist>,
+    /// Leg-encoder noise σ, mm (Gaussian, each reading of each leg).
+    pub encoder_sigma_mm: Option<Dist>,
 }
 
 impl Randomize {
@@ -85,6 +93,9 @@ impl Randomize {
             ("principal_error_px", self.principal_error_px, None),
             ("pixel_sigma", self.pixel_sigma, Some(0.0)),
             ("solve_latency_s", self.solve_latency_s, Some(0.0)),
+            ("mount_rotation_deg", self.mount_rotation_deg, None),
+            ("mount_offset_mm", self.mount_offset_mm, None),
+            ("encoder_sigma_mm", self.encoder_sigma_mm, Some(0.0)),
         ];
         for (name, d, min) in fields {
             let Some(d) = d else { continue };

@@ -330,7 +330,7 @@ fn run(cli: Cli) -> Result<()> {
                 prediction: prediction.map(|p| p == OnOff::On),
                 seed,
                 keep_frames: true,
-                controller_camera: None,
+                ..Default::default()
             };
             let rec = sim::episode::run_episode(&s, &opts)
                 .with_context(|| scene.display().to_string())?;

@@ -660,6 +660,19 @@ impl Scene {
         if let Some(r) = &self.randomize {
             r.validate("randomize")
                 .map_err(|(field, reason)| SceneIssue::new(field, reason))?;
+            if let (Some(d), Some(c)) = (r.solve_latency_s, &self.controller)
+                && d.range().1 > c.pose_period_s + 1e-12
+            {
+                return Err(SceneIssue::new(
+                    "randomize.solve_latency_s",
+                    format!(
+                        "can draw {} s, above controller.pose_period_s = {} s: a solve must \
+                         finish before the next frame",
+                        d.range().1,
+                        c.pose_period_s
+                    ),
+                ));
+            }
         }
         if !(1..=16).contains(&self.render.samples) {
             return Err(SceneIssue::new("render.samples", "must be within 1..=16"));

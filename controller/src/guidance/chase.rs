@@ -47,7 +47,10 @@ pub trait OwnKinematics: Send + Sync + std::fmt::Debug {
 
 /// Fraction of the leg speed limit the final move may use at its fastest leg: the rest
 /// is headroom for the docking pose moving with the predicted target during the move.
-pub const FINAL_LEG_SPEED_FRACTION: f64 = 0.8;
+pub const FINAL_LEG_SPEED_FRACTION: f64 = 0.9;
+
+/// Time step of the difference that gives the poised pose's Z rate, s.
+const POISE_RATE_DT_S: f64 = 0.02;
 
 /// Shortest final move, s: a few command periods, so the set points resolve it.
 pub const MIN_FINAL_MOVE_S: f64 = 0.1;
@@ -91,6 +94,13 @@ pub enum Stage {
     Waiting,
     /// Phases 1 → 3 under speed control.
     Chasing,
+    /// At phase 3, tracking the predicted target, until the next frame has been taken
+    /// (at `until_s`): the final move then starts with a frame of the gear still clear of
+    /// the mechanism, whose pose arrives during the move.
+    Poised {
+        /// When to start the final move (command time), s.
+        until_s: f64,
+    },
     /// Phase 3 → 4: the final move, from `from` at `t0_s` to `to`, `duration_s` long.
     Catching {
         /// Start of the move, s.
@@ -166,6 +176,9 @@ pub struct Chaser {
     catch_started_s: Option<f64>,
     /// The chaser's own poses (encoders) of the last [`OWN_HISTORY_S`], with their times.
     own_history: std::collections::VecDeque<(f64, ChaserPose)>,
+    /// A re-plan's jump in X, Y and attitude, faded out over T_s from its time: (time,
+    /// last command − new plan's pose).
+    blend: Option<(f64, ChaserPose)>,
 }
 
 /// How long the chaser keeps its own past poses, s (longer than any solve latency).
@@ -214,6 +227,7 @@ impl Chaser {
             dropped: 0,
             catch_started_s: None,
             own_history: std::collections::VecDeque::new(),
+            blend: None,
             p: params,
         }
     }
@@ -376,6 +390,27 @@ impl Chaser {
                 Some(c) => c,
                 None => return self.step_at(now_s, t_s),
             },
+            Stage::Poised { until_s } => {
+                let Some(pose) = self.poised_pose(t_s).map(|p| self.blended(p, t_s)) else {
+                    return self.last;
+                };
+                if t_s + 1e-9 >= until_s {
+                    let v0 = match self
+                        .poised_pose(t_s - POISE_RATE_DT_S)
+                        .map(|p| self.blended(p, t_s - POISE_RATE_DT_S))
+                    {
+                        Some(a) => (pose.position_mm.z - a.position_mm.z) / POISE_RATE_DT_S,
+                        None => 0.0,
+                    };
+                    self.begin_catch(t_s, pose, v0);
+                    return self.step_at(now_s, t_s);
+                }
+                Command {
+                    pose,
+                    phase: 3,
+                    lock: false,
+                }
+            }
             Stage::Catching {
                 t0_s,
                 duration_s,
@@ -448,7 +483,7 @@ impl Chaser {
             return fallback;
         };
         let v_max = k.max_leg_speed_mm_s() * FINAL_LEG_SPEED_FRACTION;
-        if !(v_max > 0.0) {
+        if v_max.is_nan() || v_max <= 0.0 {
             return fallback;
         }
         const SAMPLES: usize = 40;
@@ -477,6 +512,55 @@ impl Chaser {
             }
         }
         if t.is_finite() { t } else { fallback }
+    }
+
+    /// `pose` with the fading re-plan jump added (a smoothstep from 1 to 0 over T_s).
+    fn blended(&self, pose: ChaserPose, t_s: f64) -> ChaserPose {
+        let Some((t0, d)) = self.blend else {
+            return pose;
+        };
+        let ts = self.p.pose_period_s.max(1e-9);
+        let a = ((t_s - t0) / ts).clamp(0.0, 1.0);
+        let w = 1.0 - a * a * (3.0 - 2.0 * a);
+        ChaserPose {
+            position_mm: pose.position_mm + d.position_mm * w,
+            roll_deg: pose.roll_deg + d.roll_deg * w,
+            pitch_deg: pose.pitch_deg + d.pitch_deg * w,
+            yaw_deg: pose.yaw_deg + d.yaw_deg * w,
+        }
+    }
+
+    /// The time of the first frame at or after `t_s`: frames come every T_s from the
+    /// newest one taken in (the controller's own camera trigger).
+    fn next_frame_s(&self, t_s: f64) -> f64 {
+        let ts = self.p.pose_period_s;
+        match self.last_taken_s {
+            Some(last) if ts > 0.0 => last + ((t_s - last) / ts - 1e-9).ceil().max(0.0) * ts,
+            _ => t_s,
+        }
+    }
+
+    /// The phase-3 pose for the target predicted at `t_s`.
+    fn poised_pose(&mut self, t_s: f64) -> Option<ChaserPose> {
+        let plan = self.plan_for(t_s)?;
+        self.aim = self.predictor.predict(t_s);
+        let z3 = plan.pose(Phase::Tilted).position_mm.z;
+        Some(self.pose_on_plan(&plan, z3))
+    }
+
+    /// Starts the final move at `t_s` from `from` (Z velocity `v0`).
+    fn begin_catch(&mut self, t_s: f64, from: ChaserPose, v0: f64) {
+        let dock_now = self.predicted_docking(t_s).unwrap_or(from);
+        let duration = self.final_duration(&from, &dock_now, v0);
+        let to = self.predicted_docking(t_s + duration).unwrap_or(dock_now);
+        self.stage = Stage::Catching {
+            t0_s: t_s,
+            duration_s: duration,
+            from,
+            v0_mm_s: v0,
+            to,
+        };
+        self.catch_started_s = Some(t_s);
     }
 
     /// The plan for the target predicted at `t_s`.
@@ -521,20 +605,10 @@ impl Chaser {
         let tau = t_s - t0;
         if self.catch_at_end && tau >= prof.duration_s {
             // Phase 3 reached: the final move to the docking pose predicted for its end.
-            let from = self.pose_on_plan(&plan, prof.position(prof.duration_s));
-            let dock_now = plan.pose(Phase::Docked);
-            let v0 = prof.velocity(prof.duration_s);
-            let duration = self.final_duration(&from, &dock_now, v0);
-            let end = t_s + duration;
-            let to = self.predicted_docking(end).unwrap_or(dock_now);
-            self.stage = Stage::Catching {
-                t0_s: t_s,
-                duration_s: duration,
-                from,
-                v0_mm_s: v0,
-                to,
+            // Phase 3 reached: wait there for the next frame, then the final move.
+            self.stage = Stage::Poised {
+                until_s: self.next_frame_s(t_s - self.p.command_lead_s) + self.p.command_lead_s,
             };
-            self.catch_started_s = Some(t_s);
             return None;
         }
         // Never above the phase-3 height while chasing (it would put F in the sight line
@@ -543,7 +617,7 @@ impl Chaser {
         let z = prof
             .position(tau.min(prof.duration_s))
             .max(z3 - PHASE3_MARGIN_MM);
-        let pose = self.pose_on_plan(&plan, z);
+        let pose = self.blended(self.pose_on_plan(&plan, z), t_s);
         let phase = phase_of(&plan, z);
         Some(Command {
             pose,
@@ -592,9 +666,29 @@ impl Chaser {
                 Err(_) => return,
             },
         };
+        let had_plan = self.plan.is_some();
         self.plan = Some(plan);
         self.aim = Some(predicted);
         self.profile = Some((t_s, prof));
+        if had_plan {
+            // Fade the new plan's jump out instead of commanding it (eq. 9-10 keep the
+            // chaser's acceleration small; Z starts from the chaser's own state already).
+            let new = self.pose_on_plan(&plan, prof.position(0.0));
+            let old = self.last.pose;
+            self.blend = Some((
+                t_s,
+                ChaserPose {
+                    position_mm: DVec3::new(
+                        old.position_mm.x - new.position_mm.x,
+                        old.position_mm.y - new.position_mm.y,
+                        0.0,
+                    ),
+                    roll_deg: old.roll_deg - new.roll_deg,
+                    pitch_deg: old.pitch_deg - new.pitch_deg,
+                    yaw_deg: old.yaw_deg - new.yaw_deg,
+                },
+            ));
+        }
         self.catch_at_end = catch;
         self.horizon_s = prof.duration_s.min(ts).max(0.0);
     }

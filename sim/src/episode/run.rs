@@ -76,6 +76,13 @@ pub struct EpisodeOptions {
     /// The camera model the controller believes (a calibration error); the frames are
     /// always rendered with the scene's true camera. `None`: the scene's.
     pub controller_camera: Option<controller::camera::Camera>,
+    /// The camera's true pose against its nominal mount (offset mm, rotation camera →
+    /// nominal), which the controller does not know: an extrinsic calibration error.
+    /// Applied to each solved pose as the displaced camera would see it (exact for the
+    /// pinhole model: a rigid change of the camera frame), `None`: none.
+    pub mount_error: Option<(DVec3, DMat3)>,
+    /// Leg-encoder noise σ, mm, on each reading of each leg (0: none).
+    pub encoder_sigma_mm: f64,
 }
 
 /// Why an episode could not run (its outcome, whatever it is, is not an error).
@@ -134,6 +141,20 @@ fn chaser_pose6(p: &ChaserPose) -> Pose6 {
     })
 }
 
+/// `pose` (in the nominal camera frame O1) as a camera displaced by `offset` (mm) and
+/// turned by `r` (camera → nominal) solves it: p' = rᵀ (p − offset), R' = rᵀ R.
+fn seen_from_mount(pose: &GearPose, offset: DVec3, r: DMat3) -> GearPose {
+    let rt = r.transpose();
+    let rot = rt * pose.gear_to_nav();
+    let (yaw, pitch, roll) = glam::DQuat::from_mat3(&rot).to_euler(EulerRot::ZYX);
+    GearPose {
+        position_mm: rt * (pose.position_mm - offset),
+        roll_deg: roll.to_degrees(),
+        pitch_deg: pitch.to_degrees(),
+        yaw_deg: yaw.to_degrees(),
+    }
+}
+
 /// A frame's pose, waiting out the solve latency.
 struct Pending {
     taken_s: f64,
@@ -179,7 +200,15 @@ pub fn run_episode_with(
         Some(true) if ctl.predictor == Predictor::Off => Predictor::Linear,
         Some(true) => ctl.predictor,
     };
-    let mut tb = Testbed::new(&scene)?;
+    // The target is already moving when the episode starts (the paper's target platform
+    // runs its motion before the chase): built at the motion's t = 0 pose, so no start-up
+    // step of the target's platform reaches the first frames.
+    let motion0 = target_cfg.motion.realize(episode.seed);
+    let mut tb = Testbed::new_posed(
+        &scene,
+        Some(&motion0.pose_at(&target_cfg.rest_pose(), 0.0)),
+        None,
+    )?;
     let believed = opts.controller_camera.unwrap_or(scene.camera);
     let mut locator = Locator::new(believed, scene.gear, scene.vision, scene.pose)
         .map_err(|e| EpisodeError::Controller(e.to_string()))?;
@@ -235,6 +264,12 @@ pub fn run_episode_with(
     // The set point's leg speeds over the current command period (feed-forward).
     let mut set_velocity: Option<[f64; 6]> = None;
     let kin = ChaserKinematics::new(chaser_cfg.clone());
+    let mut encoder_rng = {
+        use rand::SeedableRng;
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(episode.seed);
+        r.set_stream(3);
+        r
+    };
 
     for step in 0..n_steps {
         let t = tb.time_s();
@@ -247,8 +282,12 @@ pub fn run_episode_with(
             let (pose, rec) = match result {
                 Ok(loc) => {
                     let kp = loc.keypoints_px.map(|p| [p.x, p.y]);
+                    let pose = match opts.mount_error {
+                        Some((offset, r)) => seen_from_mount(loc.pose(), offset, r),
+                        None => *loc.pose(),
+                    };
                     (
-                        Some(*loc.pose()),
+                        Some(pose),
                         FrameRecord {
                             t_s: t,
                             tires_found: 4,
@@ -295,7 +334,10 @@ pub fn run_episode_with(
             let Some(p) = pending.pop_front() else { break };
             let in_use = matches!(
                 chaser.stage(),
-                Stage::Chasing | Stage::Catching { .. } | Stage::Docking { .. }
+                Stage::Chasing
+                    | Stage::Poised { .. }
+                    | Stage::Catching { .. }
+                    | Stage::Docking { .. }
             );
             if let Some(pose) = &p.pose {
                 if in_use && let Some(z) = chaser.predictor().predict_z(p.taken_s) {
@@ -313,9 +355,17 @@ pub fn run_episode_with(
         // A command every command period.
         if step % command_every == 0 {
             // The chaser's own state: its leg encoders through the forward kinematics.
-            let own = tb
-                .chaser_encoder_o3(&own_guess)
-                .map(|(o3, r)| chaser_pose_of(o3, r));
+            let own = if opts.encoder_sigma_mm > 0.0 {
+                let n = rand_distr::Normal::new(0.0, opts.encoder_sigma_mm).ok();
+                tb.chaser_encoder_o3_noisy(&own_guess, |l| {
+                    n.map_or(l, |n| {
+                        l + rand_distr::Distribution::sample(&n, &mut encoder_rng)
+                    })
+                })
+            } else {
+                tb.chaser_encoder_o3(&own_guess)
+            }
+            .map(|(o3, r)| chaser_pose_of(o3, r));
             if let Some(o) = &own {
                 own_guess = crate::check::chaser_platform_pose(
                     &chaser_cfg,

@@ -30,8 +30,7 @@
 //! from the horizontal whose perpendicular clearance to the docked tire (O3 `h_t_mm` below
 //! O2) is e·cos 30°, e = `capture_tolerance_mm` (the paper's 4 mm redundancy, V-A), so the
 //! tire meets the faces when it is e low along Z (or 1.7·e off along X), and two cheeks e
-//! beside the tires' outer sides (the front cradle spans both front tires), their top
-//! edges flared by a 45° lead-in (3 mm). Per axis: X ±e (the lock's zone; the V faces
+//! beside the tires' outer sides (the front cradle spans both front tires). Per axis: X ±e (the lock's zone; the V faces
 //! stand 1.7·e off), Y ±e (the cheeks), Z down e (the V's seat), Z up e (the lock's
 //! zone). A shallow V keeps the cradles low: the phase-3 tilt raises the rear ones toward
 //! the rear tires. A tire touching its own cradle while
@@ -71,8 +70,6 @@ use crate::scene::{ChaserConfig, Scene, TargetConfig};
 
 /// Thickness of a cradle's V faces and cheeks, mm.
 const CRADLE_WALL_MM: f64 = 4.0;
-/// Width of the 45° chamfer on a cheek's inner top edge, mm.
-const CRADLE_CHAMFER_MM: f64 = 3.0;
 /// Angle of a cradle's V faces from the horizontal, degrees. A shallow V keeps the cradle
 /// low (the phase-3 tilt raises the rear cradles toward the rear tires): at 30° the faces
 /// stand e/tan 30° = 1.7·e off along X, so the lock's zone (±e) is the X envelope.
@@ -429,7 +426,6 @@ impl Testbed {
             let apex = DVec3::new(centre.x, centre.y, centre.z - apex_depth);
             let t = CRADLE_WALL_MM;
             // (part, centre, half extents, rotation about y then x) in the top frame.
-            let s2 = std::f64::consts::FRAC_1_SQRT_2;
             let mut parts: Vec<(&str, DVec3, DVec3, Quat)> = Vec::new();
             for (side, sign) in [("v_front", -1.0), ("v_rear", 1.0)] {
                 // Up the face from the apex, and the face's normal toward the tire.
@@ -444,8 +440,7 @@ impl Testbed {
                     Quat::from_rotation_y(angle),
                 ));
             }
-            // Cheeks beside the tires, from the apex up to the faces' top, their inner
-            // top edges chamfered at 45°.
+            // Cheeks beside the tires, from the apex up to the faces' top.
             let x_half = face_len * theta.cos() + t;
             let cheek_top = apex.z + face_len * theta.sin();
             for (side, sign) in [("cheek_left", -1.0), ("cheek_right", 1.0)] {
@@ -456,18 +451,6 @@ impl Testbed {
                     DVec3::new(centre.x, y, (z0 + cheek_top) / 2.0),
                     DVec3::new(x_half, t / 2.0, (cheek_top - z0) / 2.0),
                     Quat::IDENTITY,
-                ));
-                // A lead-in lip flaring out at 45° from the cheek's inner top edge.
-                let len = CRADLE_CHAMFER_MM * std::f64::consts::SQRT_2;
-                let edge = DVec3::new(centre.x, y - sign * t / 2.0, cheek_top);
-                let dir = DVec3::new(0.0, sign * s2, s2);
-                let out = DVec3::new(0.0, sign * s2, -s2);
-                let roll = if sign < 0.0 { -45f32 } else { 45f32 };
-                parts.push((
-                    "chamfer",
-                    edge + dir * (len / 2.0) + out * (t / 2.0),
-                    DVec3::new(x_half, len / 2.0, t / 2.0),
-                    Quat::from_rotation_x(roll.to_radians()),
                 ));
             }
             // A pedestal from the plate up to under the apex.
@@ -719,6 +702,21 @@ impl Testbed {
     /// the forward kinematics does not converge.
     pub fn chaser_encoder_o3(&self, guess: &PlatformPose) -> Option<(DVec3, DMat3)> {
         let lengths = self.chaser.measured_lengths(&self.world.bodies);
+        let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
+        Some(crate::check::chaser_o3_of(&self.chaser_cfg, &pose))
+    }
+
+    /// [`Self::chaser_encoder_o3`] with each leg's reading passed through `read` (the
+    /// encoders' noise).
+    pub fn chaser_encoder_o3_noisy(
+        &self,
+        guess: &PlatformPose,
+        mut read: impl FnMut(f64) -> f64,
+    ) -> Option<(DVec3, DMat3)> {
+        let lengths = self
+            .chaser
+            .measured_lengths(&self.world.bodies)
+            .map(&mut read);
         let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
         Some(crate::check::chaser_o3_of(&self.chaser_cfg, &pose))
     }
