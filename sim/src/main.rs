@@ -119,6 +119,9 @@ enum Command {
         /// Prediction on (the scene's predictor) or off (chase the last measurement).
         #[arg(long, value_enum)]
         prediction: Option<OnOff>,
+        /// The Z predictor instead of the scene's (`linear` is the paper's eq. 5-8).
+        #[arg(long, value_enum)]
+        predictor: Option<PredictorArg>,
         /// Seed of the target's perturbation and the pixel noise.
         #[arg(long)]
         seed: Option<u64>,
@@ -153,6 +156,9 @@ enum Command {
         /// Prediction on or off (default: the scene's).
         #[arg(long, value_enum)]
         prediction: Option<OnOff>,
+        /// The Z predictor instead of the scene's (`linear` is the paper's eq. 5-8).
+        #[arg(long, value_enum)]
+        predictor: Option<PredictorArg>,
     },
     /// Merge shard folders of one batch into one folder with one summary.
     Merge {
@@ -181,6 +187,33 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// The Z predictor (overrides the scene's `controller.predictor`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum PredictorArg {
+    /// None: chase the last measurement (the paper's track 1).
+    Off,
+    /// The paper's eq. 5-8.
+    Linear,
+    /// Constant-acceleration Kalman filter.
+    Kalman,
+    /// Sliding-window sinusoid fit.
+    Sinusoid,
+}
+
+/// `s` with its predictor replaced by `p`, if given.
+fn with_predictor(mut s: Scene, p: Option<PredictorArg>) -> Scene {
+    use sim::scene::Predictor as P;
+    if let (Some(p), Some(c)) = (p, s.controller.as_mut()) {
+        c.predictor = match p {
+            PredictorArg::Off => P::Off,
+            PredictorArg::Linear => P::Linear,
+            PredictorArg::Kalman => P::Kalman,
+            PredictorArg::Sinusoid => P::Sinusoid,
+        };
+    }
+    s
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -246,9 +279,10 @@ fn run(cli: Cli) -> Result<()> {
             shard_index,
             shard_count,
             prediction,
+            predictor,
         } => {
             use std::io::IsTerminal;
-            let s = Scene::load(&scene)?;
+            let s = with_predictor(Scene::load(&scene)?, predictor);
             let opts = sim::batch::BatchOptions {
                 runs,
                 seed,
@@ -319,10 +353,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run {
             scene,
             prediction,
+            predictor,
             seed,
             out,
         } => {
-            let s = Scene::load(&scene)?;
+            let s = with_predictor(Scene::load(&scene)?, predictor);
             // The output folder first: an unwritable one fails before the episode runs.
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("{}: cannot create the output folder", out.display()))?;

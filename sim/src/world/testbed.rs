@@ -76,7 +76,7 @@ const CRADLE_WALL_MM: f64 = 4.0;
 const V_FACE_ANGLE_DEG: f64 = 30.0;
 /// How far a V face runs past the tangent point of the tire's clearance circle, mm: a
 /// tire anywhere in the envelope meets a face, not its edge.
-const V_FACE_MARGIN_MM: f64 = 4.0;
+const V_FACE_MARGIN_MM: f64 = 1.5;
 /// Thickness of the mechanism's slab above its bottom plane (O3), mm.
 const MECHANISM_SLAB_MM: f64 = 4.0;
 /// Thickness (along X) of the mechanism's front wall, mm.
