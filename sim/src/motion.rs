@@ -94,7 +94,19 @@ pub struct Turbulence {
     pub components: u32,
     /// Upper edge of the band, Hz (at most [`MAX_FREQUENCY_HZ`]).
     pub max_frequency_hz: f64,
+    /// Natural frequency of the aircraft's response that turns the gusts into relative
+    /// displacement, Hz: the Dryden spectrum is then shaped by a second-order low pass
+    /// |H(ω)|² = 1 / ((1 − r²)² + (2ζr)²), r = ω/ω_n, ζ = [`RESPONSE_DAMPING`]. Dryden
+    /// describes the gust velocity; an airframe holding station responds to it over its
+    /// own bandwidth, so its displacement is smooth above it. `None`: the Dryden form
+    /// itself as the displacement spectrum (rougher).
+    #[serde(default)]
+    pub response_hz: Option<f64>,
 }
+
+/// Damping ratio of [`Turbulence::response_hz`]'s second-order response (a well-damped
+/// station-keeping loop).
+pub const RESPONSE_DAMPING: f64 = 0.7;
 
 /// Most spectral lines per axis of a [`Turbulence`].
 pub const MAX_TURBULENCE_COMPONENTS: u32 = 256;
@@ -123,6 +135,7 @@ impl Turbulence {
             time_scale_s: self.time_scale_s / freq,
             components: self.components,
             max_frequency_hz: self.max_frequency_hz * freq,
+            response_hz: self.response_hz.map(|f| f * freq),
         }
     }
 
@@ -135,7 +148,34 @@ impl Turbulence {
             .map(|k| {
                 let lo = u_max * k as f64 / n as f64;
                 let hi = u_max * (k + 1) as f64 / n as f64;
-                (dryden_cumulative(hi) - dryden_cumulative(lo)).max(0.0)
+                match self.response_hz {
+                    None => (dryden_cumulative(hi) - dryden_cumulative(lo)).max(0.0),
+                    Some(f) => {
+                        // Simpson's rule over the band (u = Tω).
+                        let un = std::f64::consts::TAU * f * self.time_scale_s;
+                        let g = |u: f64| {
+                            let r = u / un;
+                            let h2 = 1.0
+                                / ((1.0 - r * r).powi(2) + (2.0 * RESPONSE_DAMPING * r).powi(2));
+                            (1.0 + 3.0 * u * u) / (1.0 + u * u).powi(2) * h2
+                        };
+                        const M: usize = 16;
+                        let h = (hi - lo) / M as f64;
+                        let sum: f64 = (0..=M)
+                            .map(|i| {
+                                let w = if i == 0 || i == M {
+                                    1.0
+                                } else if i % 2 == 1 {
+                                    4.0
+                                } else {
+                                    2.0
+                                };
+                                w * g(lo + h * i as f64)
+                            })
+                            .sum();
+                        (sum * h / 3.0).max(0.0)
+                    }
+                }
             })
             .collect();
         let total: f64 = power.iter().sum();
@@ -168,6 +208,15 @@ impl Turbulence {
             }
         }
         check_positive(&format!("{p}.time_scale_s"), self.time_scale_s)?;
+        if let Some(f) = self.response_hz {
+            check_positive(&format!("{p}.response_hz"), f)?;
+            if f > MAX_FREQUENCY_HZ {
+                return Err(SceneIssue::new(
+                    format!("{p}.response_hz"),
+                    format!("above {MAX_FREQUENCY_HZ} Hz"),
+                ));
+            }
+        }
         if self.components == 0 || self.components > MAX_TURBULENCE_COMPONENTS {
             return Err(SceneIssue::new(
                 format!("{p}.components"),
@@ -507,7 +556,40 @@ mod tests {
             time_scale_s: 2.0,
             components: 64,
             max_frequency_hz: 0.5,
+            response_hz: None,
         }
+    }
+
+    #[test]
+    fn a_response_keeps_sigma_and_smooths_the_motion() {
+        let rough = turbulence();
+        let smooth = Turbulence {
+            response_hz: Some(0.15),
+            ..turbulence()
+        };
+        let a = smooth.unit_amplitudes();
+        let total: f64 = a.iter().map(|x| x * x / 2.0).sum();
+        assert!((total - 1.0).abs() < 1e-9, "{total}");
+        // Variance above 0.3 Hz (the top 40 % of the 0.5 Hz band): far less once shaped.
+        let above = |t: &Turbulence| -> f64 {
+            let a = t.unit_amplitudes();
+            let n = a.len();
+            a.iter().skip(n * 3 / 5).map(|x| x * x / 2.0).sum()
+        };
+        assert!(
+            above(&smooth) < above(&rough) / 10.0,
+            "{} {}",
+            above(&smooth),
+            above(&rough)
+        );
+        let mut bad = smooth;
+        bad.response_hz = Some(-1.0);
+        let m = TargetMotion {
+            turbulence: Some(bad),
+            ..TargetMotion::default()
+        };
+        let e = m.validate("target.motion").unwrap_err().to_string();
+        assert!(e.contains("target.motion.turbulence.response_hz"), "{e}");
     }
 
     fn turbulent() -> TargetMotion {

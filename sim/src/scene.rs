@@ -227,6 +227,10 @@ pub struct ControllerConfig {
     /// than T_s, no speed control).
     #[serde(default = "default_final_speed")]
     pub final_speed_mm_s: f64,
+    /// The chase stops this far before the phase-3 height on the phase 2 → 3 path, mm
+    /// (`controller::guidance::ChaseParams::phase3_standoff_mm`; 0: the paper's plan).
+    #[serde(default)]
+    pub phase3_standoff_mm: f64,
 }
 
 fn default_final_speed() -> f64 {
@@ -621,6 +625,7 @@ impl Scene {
             check_positive("controller.phase3_speed_mm_s", c.phase3_speed_mm_s)?;
             check_positive("controller.lost_target_timeout_s", c.lost_target_timeout_s)?;
             check_positive("controller.final_speed_mm_s", c.final_speed_mm_s)?;
+            check_non_negative("controller.phase3_standoff_mm", c.phase3_standoff_mm)?;
             if c.command_period_s > c.pose_period_s {
                 return Err(SceneIssue::new(
                     "controller.command_period_s",

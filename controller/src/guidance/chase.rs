@@ -83,6 +83,11 @@ pub struct ChaseParams {
     pub clearance_mm: f64,
     /// The predictor (`Off` chases the last measurement: the paper's track 1).
     pub predictor: PredictorKind,
+    /// The chase stops climbing this far (mm along Z1) before the phase-3 height, on the
+    /// phase 2 → 3 path: the tilt of phase 3 raises the mechanism's far end (the rear
+    /// cradles) toward the rear tires, and a gear pitched or rolled by a few degrees
+    /// lowers one of them by about the same (0 is the paper's plan).
+    pub phase3_standoff_mm: f64,
     /// The chaser's pose at the start (its own state: phase 1).
     pub start: ChaserPose,
 }
@@ -540,12 +545,19 @@ impl Chaser {
         }
     }
 
+    /// Where the chase stops climbing: the phase-3 height, or `phase3_standoff_mm` before
+    /// it along the phase 2 → 3 path (never before phase 2).
+    fn stop_z(&self, plan: &ChasePlan) -> f64 {
+        let z2 = plan.pose(Phase::Raised).position_mm.z;
+        let z3 = plan.pose(Phase::Tilted).position_mm.z;
+        z3 + self.p.phase3_standoff_mm.clamp(0.0, (z2 - z3).max(0.0))
+    }
+
     /// The phase-3 pose for the target predicted at `t_s`.
     fn poised_pose(&mut self, t_s: f64) -> Option<ChaserPose> {
         let plan = self.plan_for(t_s)?;
         self.aim = self.predictor.predict(t_s);
-        let z3 = plan.pose(Phase::Tilted).position_mm.z;
-        Some(self.pose_on_plan(&plan, z3))
+        Some(self.pose_on_plan(&plan, self.stop_z(&plan)))
     }
 
     /// Starts the final move at `t_s` from `from` (Z velocity `v0`).
@@ -618,7 +630,7 @@ impl Chaser {
             .position(tau.min(prof.duration_s))
             .max(z3 - PHASE3_MARGIN_MM);
         let pose = self.blended(self.pose_on_plan(&plan, z), t_s);
-        let phase = phase_of(&plan, z);
+        let phase = phase_of(&plan, z, self.p.phase3_standoff_mm);
         Some(Command {
             pose,
             phase,
@@ -647,7 +659,7 @@ impl Chaser {
                 return;
             }
         };
-        let goal = plan.pose(Phase::Tilted).position_mm.z;
+        let goal = self.stop_z(&plan);
         let ts = self.p.pose_period_s;
         let away = (goal - own.z_mm) * own.v_mm_s < 0.0;
         let arrival = if away {
@@ -726,14 +738,15 @@ impl Chaser {
     }
 }
 
-/// Which phase a height is in: 1 below phase 2's height, 2 between 2 and 3, 3 at 3.
-fn phase_of(plan: &ChasePlan, z: f64) -> u8 {
+/// Which phase a height is in: 1 below phase 2's height, 2 between 2 and 3, 3 at 3 (or
+/// at the stand-off before it).
+fn phase_of(plan: &ChasePlan, z: f64, standoff_mm: f64) -> u8 {
     let z2 = plan.pose(Phase::Raised).position_mm.z;
     let z3 = plan.pose(Phase::Tilted).position_mm.z;
     // Z1 points down: climbing lowers z.
     if z > z2 {
         1
-    } else if z > z3 + 0.5 {
+    } else if z > z3 + standoff_mm.clamp(0.0, (z2 - z3).max(0.0)) + 0.5 {
         2
     } else {
         3
@@ -799,6 +812,7 @@ mod tests {
             lost_timeout_s: 1.0,
             clearance_mm: 3.0,
             predictor,
+            phase3_standoff_mm: 0.0,
             start: ChaserPose {
                 position_mm: DVec3::new(400.0, 0.0, -111.2 + m.h_ct_mm + m.h_c_mm),
                 ..ChaserPose::default()

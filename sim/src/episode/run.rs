@@ -223,6 +223,7 @@ pub fn run_episode_with(
         lost_timeout_s: ctl.lost_target_timeout_s,
         clearance_mm: crate::check::PLAN_CLEARANCE_MM,
         predictor: predictor.kind(),
+        phase3_standoff_mm: ctl.phase3_standoff_mm,
         start: ChaserPose {
             position_mm: tb.home_o3(),
             ..ChaserPose::default()
