@@ -9,6 +9,7 @@
 //! - [`guidance`]: chase plan (eq. 4), pose prediction (eq. 5-8), Z speed (eq. 9-10).
 
 pub mod camera;
+pub mod docking;
 pub mod error;
 pub mod gear;
 pub mod guidance;

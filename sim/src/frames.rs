@@ -77,6 +77,26 @@ impl FrameSource {
         &self.style
     }
 
+    /// Puts the camera (a camera view) off its nominal mount: moved by `offset` (mm, in
+    /// O1) and turned by `rotation` (the displaced mount's axes in O1), the extrinsic
+    /// error the controller does not know of. `None`: the nominal mount.
+    pub fn set_mount_error(&mut self, error: Option<(glam::DVec3, glam::DMat3)>) {
+        if self.kind != ViewKind::Camera {
+            return;
+        }
+        let nominal = View::camera(&self.camera);
+        self.view = match error {
+            // p_cam = nav_to_cam · Rᵀ (p − offset).
+            Some((offset, r)) if offset.is_finite() && r.is_finite() => View {
+                nav_to_cam: nominal.nav_to_cam * r.transpose(),
+                eye_nav_mm: offset,
+                marker_cam_to_nav: r * nominal.marker_cam_to_nav,
+                ..nominal
+            },
+            _ => nominal,
+        };
+    }
+
     /// Replaces the camera effects.
     pub fn set_effects(&mut self, effects: CameraEffects) {
         self.effects = effects;

@@ -7,4 +7,7 @@ pub mod record;
 pub mod run;
 
 pub use record::{EpisodeRecord, FrameRecord, Metrics, Outcome, PredictionCheck, Sample};
-pub use run::{EpisodeError, EpisodeOptions, run_episode, run_episode_with};
+pub use run::{
+    ChaserKinematics, EpisodeError, EpisodeOptions, run_episode, run_episode_controlled,
+    run_episode_with,
+};

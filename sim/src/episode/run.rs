@@ -10,8 +10,9 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 use controller::Locator;
+use controller::docking::{ControllerStatus, DockingController, PaperController};
 use controller::gear::GearPose;
-use controller::guidance::{ChaseParams, Chaser, ChaserPose, Stage};
+use controller::guidance::{ChaseParams, Chaser, ChaserPose};
 use controller::vision::Frame;
 use glam::{DMat3, DVec3, EulerRot};
 use serde_json::json;
@@ -76,10 +77,9 @@ pub struct EpisodeOptions {
     /// The camera model the controller believes (a calibration error); the frames are
     /// always rendered with the scene's true camera. `None`: the scene's.
     pub controller_camera: Option<controller::camera::Camera>,
-    /// The camera's true pose against its nominal mount (offset mm, rotation camera →
-    /// nominal), which the controller does not know: an extrinsic calibration error.
-    /// Applied to each solved pose as the displaced camera would see it (exact for the
-    /// pinhole model: a rigid change of the camera frame), `None`: none.
+    /// The camera's true pose against its nominal mount (offset mm, rotation of the mount's
+    /// axes, both in O1), which the controller does not know: an extrinsic calibration
+    /// error. The frames are rendered from the displaced camera; `None`: none.
     pub mount_error: Option<(DVec3, DMat3)>,
     /// Leg-encoder noise σ, mm, on each reading of each leg (0: none).
     pub encoder_sigma_mm: f64,
@@ -141,25 +141,11 @@ fn chaser_pose6(p: &ChaserPose) -> Pose6 {
     })
 }
 
-/// `pose` (in the nominal camera frame O1) as a camera displaced by `offset` (mm) and
-/// turned by `r` (camera → nominal) solves it: p' = rᵀ (p − offset), R' = rᵀ R.
-fn seen_from_mount(pose: &GearPose, offset: DVec3, r: DMat3) -> GearPose {
-    let rt = r.transpose();
-    let rot = rt * pose.gear_to_nav();
-    let (yaw, pitch, roll) = glam::DQuat::from_mat3(&rot).to_euler(EulerRot::ZYX);
-    GearPose {
-        position_mm: rt * (pose.position_mm - offset),
-        roll_deg: roll.to_degrees(),
-        pitch_deg: pitch.to_degrees(),
-        yaw_deg: yaw.to_degrees(),
-    }
-}
-
 /// A frame's pose, waiting out the solve latency.
 struct Pending {
     taken_s: f64,
     ready_s: f64,
-    pose: Option<GearPose>,
+    img: image::RgbaImage,
     true_z: f64,
 }
 
@@ -182,6 +168,7 @@ pub fn run_episode_with(
     // before it.
     source.set_effects(scene.noise);
     source.set_style(crate::render::TestbedStyle::default());
+    source.set_mount_error(opts.mount_error);
     let ctl = scene
         .controller
         .ok_or(EpisodeError::Missing("controller"))?;
@@ -204,15 +191,15 @@ pub fn run_episode_with(
     // runs its motion before the chase): built at the motion's t = 0 pose, so no start-up
     // step of the target's platform reaches the first frames.
     let motion0 = target_cfg.motion.realize(episode.seed);
-    let mut tb = Testbed::new_posed(
+    let tb = Testbed::new_posed(
         &scene,
         Some(&motion0.pose_at(&target_cfg.rest_pose(), 0.0)),
         None,
     )?;
     let believed = opts.controller_camera.unwrap_or(scene.camera);
-    let mut locator = Locator::new(believed, scene.gear, scene.vision, scene.pose)
+    let locator = Locator::new(believed, scene.gear, scene.vision, scene.pose)
         .map_err(|e| EpisodeError::Controller(e.to_string()))?;
-    let mut chaser = Chaser::new(ChaseParams {
+    let params = ChaseParams {
         mechanism: chaser_cfg.mechanism.to_guidance(),
         gear: scene.gear,
         pose_period_s: ctl.pose_period_s,
@@ -228,10 +215,75 @@ pub fn run_episode_with(
             position_mm: tb.home_o3(),
             ..ChaserPose::default()
         },
-    })
-    .with_kinematics(std::sync::Arc::new(ChaserKinematics::new(
+    };
+    let chaser = Chaser::new(params).with_kinematics(std::sync::Arc::new(ChaserKinematics::new(
         chaser_cfg.clone(),
     )));
+    let mut paper = PaperController::new(locator, chaser, &params);
+    let mut rec = fly(&scene, opts, source, tb, &mut paper, started)?;
+    if let Some(s) = rec.settings.as_object_mut() {
+        s.insert("prediction".into(), json!(predictor != Predictor::Off));
+        s.insert("predictor".into(), json!(predictor.as_str()));
+    }
+    Ok(rec)
+}
+
+/// Runs one episode of `scene` flown by `controller`, a user's own or the paper's,
+/// rendering with `source` (built for `scene`'s camera). The controller gets each frame a
+/// solve latency (`controller.solve_latency_s`) after it was taken, its own encoders and
+/// the clock; the world scores what it commands. `opts.prediction` means nothing here.
+pub fn run_episode_controlled(
+    scene: &Scene,
+    opts: &EpisodeOptions,
+    source: &mut FrameSource,
+    controller: &mut dyn DockingController,
+) -> Result<EpisodeRecord, EpisodeError> {
+    let started = Instant::now();
+    let mut scene = scene.clone();
+    if let Some(seed) = opts.seed
+        && let Some(e) = scene.episode.as_mut()
+    {
+        e.seed = seed;
+    }
+    check(&scene)?;
+    source.set_effects(scene.noise);
+    source.set_style(crate::render::TestbedStyle::default());
+    source.set_mount_error(opts.mount_error);
+    let target_cfg = scene
+        .target
+        .clone()
+        .ok_or(EpisodeError::Missing("target"))?;
+    let episode = scene.episode.ok_or(EpisodeError::Missing("episode"))?;
+    let motion0 = target_cfg.motion.realize(episode.seed);
+    let tb = Testbed::new_posed(
+        &scene,
+        Some(&motion0.pose_at(&target_cfg.rest_pose(), 0.0)),
+        None,
+    )?;
+    fly(&scene, opts, source, tb, controller, started)
+}
+
+/// The loop itself, from a built testbed.
+fn fly(
+    scene: &Scene,
+    opts: &EpisodeOptions,
+    source: &mut FrameSource,
+    mut tb: Testbed,
+    controller: &mut dyn DockingController,
+    started: Instant,
+) -> Result<EpisodeRecord, EpisodeError> {
+    let ctl = scene
+        .controller
+        .ok_or(EpisodeError::Missing("controller"))?;
+    let episode = scene.episode.ok_or(EpisodeError::Missing("episode"))?;
+    let chaser_cfg = scene
+        .chaser
+        .clone()
+        .ok_or(EpisodeError::Missing("chaser"))?;
+    let target_cfg = scene
+        .target
+        .clone()
+        .ok_or(EpisodeError::Missing("target"))?;
     let motion = target_cfg.motion.realize(episode.seed);
     let rest = target_cfg.rest_pose();
     let dt = tb.timing().dt_s;
@@ -253,7 +305,7 @@ pub fn run_episode_with(
     let mut time_to_dock = None;
     let mut blind_s: Option<f64> = None;
     let mut last_measured: Option<GearPose> = None;
-    let mut previous_pose: Option<GearPose> = None;
+    let mut taken = 0u64;
     let mut command_rejections = 0usize;
     let mut commands_clamped = 0usize;
     let mut own_guess = crate::world::stewart::PlatformPose::HOME;
@@ -276,82 +328,45 @@ pub fn run_episode_with(
         let t = tb.time_s();
         // A frame every T_s of the world as it is now.
         if step % frame_every == 0 {
-            let k = frames.len() as u64;
-            let img = source.frame(&tb, episode.seed.wrapping_mul(1_000_003).wrapping_add(k))?;
-            let truth = tb.gear_pose();
-            let result = locator.locate(&Frame::from_rgba(&img), previous_pose.as_ref());
-            let (pose, rec) = match result {
-                Ok(loc) => {
-                    let kp = loc.keypoints_px.map(|p| [p.x, p.y]);
-                    let pose = match opts.mount_error {
-                        Some((offset, r)) => seen_from_mount(loc.pose(), offset, r),
-                        None => *loc.pose(),
-                    };
-                    (
-                        Some(pose),
-                        FrameRecord {
-                            t_s: t,
-                            tires_found: 4,
-                            located: true,
-                            error: None,
-                            keypoints_px: Some(kp),
-                        },
-                    )
-                }
-                Err(e) => {
-                    let found = match &e {
-                        controller::Error::TooFewTires { found } => *found,
-                        controller::Error::NoContrast { .. } => 0,
-                        _ => 4,
-                    };
-                    (
-                        None,
-                        FrameRecord {
-                            t_s: t,
-                            tires_found: found,
-                            located: false,
-                            error: Some(e.to_string()),
-                            keypoints_px: None,
-                        },
-                    )
-                }
-            };
-            if pose.is_some() {
-                previous_pose = pose;
-            }
-            if opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES {
-                kept.push((t, img, rec.keypoints_px));
-            }
-            frames.push(rec);
+            let img = source.frame(
+                &tb,
+                episode.seed.wrapping_mul(1_000_003).wrapping_add(taken),
+            )?;
+            taken += 1;
             pending.push_back(Pending {
                 taken_s: t,
                 ready_s: t + ctl.solve_latency_s,
-                pose,
-                true_z: truth.position_mm.z,
+                img,
+                true_z: tb.gear_pose().position_mm.z,
             });
         }
-        // Solves that finished.
+        // Solves that finished: the controller gets its frames.
         while pending.front().is_some_and(|p| p.ready_s <= t + 1e-9) {
             let Some(p) = pending.pop_front() else { break };
-            let in_use = matches!(
-                chaser.stage(),
-                Stage::Chasing
-                    | Stage::Poised { .. }
-                    | Stage::Catching { .. }
-                    | Stage::Docking { .. }
-            );
-            if let Some(pose) = &p.pose {
-                if in_use && let Some(z) = chaser.predictor().predict_z(p.taken_s) {
+            let predicted = controller.predicted_target(p.taken_s);
+            let report = controller.on_frame(t, p.taken_s, &Frame::from_rgba(&p.img));
+            if let Some(pose) = &report.pose {
+                if let Some(g) = predicted {
                     predictions.push(PredictionCheck {
                         t_s: p.taken_s,
-                        predicted_z_mm: z,
+                        predicted_z_mm: g.position_mm.z,
                         measured_z_mm: pose.position_mm.z,
                         true_z_mm: p.true_z,
                     });
                 }
                 last_measured = Some(*pose);
             }
-            chaser.measurement(t, p.taken_s, p.pose.as_ref());
+            let rec = FrameRecord {
+                t_s: p.taken_s,
+                tires_found: report.tires_found,
+                located: report.pose.is_some(),
+                error: report.error,
+                keypoints_px: report.keypoints_px,
+            };
+            if opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES {
+                kept.push((p.taken_s, p.img, rec.keypoints_px));
+            }
+            frames.push(rec);
         }
         // A command every command period.
         if step % command_every == 0 {
@@ -374,8 +389,8 @@ pub fn run_episode_with(
                     o.chaser_to_nav(),
                 );
             }
-            chaser.own_pose_at(t, own);
-            let cmd = chaser.step(t);
+            controller.on_encoders(t, own);
+            let cmd = controller.command(t);
             set_from = set_to;
             set_to = cmd.pose;
             set_step = step;
@@ -393,14 +408,14 @@ pub fn run_episode_with(
                 t_s: t,
                 target_true: pose6(&tb.gear_pose()),
                 target_measured: last_measured.as_ref().map(pose6),
-                target_predicted: chaser.predictor().predict(t).as_ref().map(pose6),
+                target_predicted: controller.predicted_target(t).as_ref().map(pose6),
                 chaser_true: chaser_pose6(&chaser_pose_of(o3, r)),
                 // The set point due now (each command is the pose one period ahead).
                 chaser_commanded: chaser_pose6(&set_from),
                 phase: cmd.phase,
             });
             if cmd.lock {
-                blind_s = chaser.last_taken_s().map(|f| t - f);
+                blind_s = controller.last_frame_used_s().map(|f| t - f);
                 let lock = tb.try_lock();
                 match lock {
                     LockResult::Locked { errors_mm } => {
@@ -429,28 +444,13 @@ pub fn run_episode_with(
                     }
                 }
             }
-            match chaser.stage() {
-                Stage::Lost if outcome.is_none() => {
-                    outcome = Some((
-                        Outcome::LostTarget,
-                        format!(
-                            "no pose for more than {} s (controller.lost_target_timeout_s)",
-                            ctl.lost_target_timeout_s
-                        ),
-                    ));
+            if outcome.is_none() {
+                match controller.status() {
+                    ControllerStatus::Active => {}
+                    ControllerStatus::Lost(why) | ControllerStatus::Infeasible(why) => {
+                        outcome = Some((Outcome::LostTarget, why));
+                    }
                 }
-                Stage::Infeasible if outcome.is_none() => {
-                    outcome = Some((
-                        Outcome::LostTarget,
-                        format!(
-                            "no feasible chase plan for the predicted pose: {}",
-                            chaser
-                                .last_plan_error()
-                                .map_or_else(String::new, |e| e.to_string())
-                        ),
-                    ));
-                }
-                _ => {}
             }
         }
         if outcome.is_some() {
@@ -510,12 +510,13 @@ pub fn run_episode_with(
         ctl.command_period_s,
     );
     metrics.blind_s = blind_s;
-    metrics.frames_dropped = chaser.dropped_measurements();
+    metrics.frames_dropped = controller.frames_dropped();
     let settings = json!({
         "scene": scene.name,
         "seed": episode.seed,
-        "prediction": predictor != Predictor::Off,
-        "predictor": predictor.as_str(),
+        // The paper's controller fills these in (`run_episode_with`).
+        "prediction": null,
+        "predictor": null,
         "pose_period_s": ctl.pose_period_s,
         "solve_latency_s": ctl.solve_latency_s,
         "command_period_s": ctl.command_period_s,
