@@ -107,3 +107,72 @@ fn a_blinded_camera_loses_the_target_with_finite_commands() {
     assert_eq!(rec.metrics.frames_located, 0);
     assert!(rec.frames.iter().all(|f| f.error.is_some()));
 }
+
+/// The scene with every target sinusoid's amplitude and frequency scaled.
+fn scaled(name: &str, amp: f64, freq: f64) -> Scene {
+    let mut s = scene(name);
+    if let Some(t) = s.target.as_mut() {
+        let m = &mut t.motion;
+        for axis in [&mut m.x, &mut m.y, &mut m.z] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_mm *= amp;
+                sine.frequency_hz *= freq;
+            }
+        }
+        for axis in [&mut m.roll, &mut m.pitch, &mut m.yaw] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_deg *= amp;
+                sine.frequency_hz *= freq;
+            }
+        }
+    }
+    s
+}
+
+/// Docked, within the capture tolerance, no collision, and a blind final stage of at
+/// most two pose periods (the paper: under one).
+fn assert_docks_briefly_blind(s: &Scene, rec: &EpisodeRecord) {
+    assert_eq!(rec.outcome, Outcome::Docked, "{}: {}", s.name, rec.reason);
+    assert!(rec.metrics.collisions.is_empty());
+    let ts = s.controller.as_ref().expect("controller").pose_period_s;
+    let blind = rec.metrics.blind_s.expect("blind time");
+    assert!(blind <= 2.0 * ts + 1e-9, "{}: blind {blind} s", s.name);
+}
+
+#[test]
+fn compound_docks() {
+    // Paper V-B: the compound movement docks.
+    let s = scene("compound.json");
+    let rec = run(&s, None);
+    assert_docks_briefly_blind(&s, &rec);
+}
+
+#[test]
+fn sim_study_docks_with_the_papers_linear_predictor() {
+    // Paper IV-B, Fig. 16 track 2: T_s = 0.5 s, linear prediction (eq. 5-8).
+    let mut s = scene("sim-study.json");
+    if let Some(c) = s.controller.as_mut() {
+        c.predictor = sim::scene::Predictor::Linear;
+    }
+    let rec = run(&s, None);
+    assert_docks_briefly_blind(&s, &rec);
+}
+
+#[test]
+fn z_motion_docks_with_amplitude_and_frequency_30_percent_off() {
+    // The motion the loop was not tuned on: the corners of ±30 % in amplitude and
+    // frequency.
+    for (amp, freq) in [(0.7, 0.7), (0.7, 1.3), (1.3, 0.7), (1.3, 1.3)] {
+        let s = scaled("z-motion.json", amp, freq);
+        let rec = run(&s, None);
+        eprintln!("amplitude ×{amp}, frequency ×{freq}");
+        assert_docks_briefly_blind(&s, &rec);
+    }
+}
+
+#[test]
+fn the_turbulence_scene_docks() {
+    let s = scene("turbulence.json");
+    let rec = run(&s, None);
+    assert_docks_briefly_blind(&s, &rec);
+}

@@ -330,7 +330,7 @@ impl Chaser {
     fn frame_is_clear(&self, taken_s: f64, pose: &GearPose) -> bool {
         let catching = self
             .catch_started_s
-            .is_some_and(|t0| taken_s >= t0 - self.p.command_lead_s);
+            .is_some_and(|t0| taken_s > t0 - self.p.command_lead_s + 1e-6);
         let own = self
             .own_history
             .iter()
@@ -759,18 +759,34 @@ fn phase_of(plan: &ChasePlan, z: f64, standoff_mm: f64) -> u8 {
 /// tires first.
 pub const ALIGN_FIRST: f64 = 0.6;
 
-/// The final move at fraction `s` ∈ [0, 1]: Z a cubic Hermite from (z0, v0) to (z1, 0),
-/// the other components a smoothstep finished at [`ALIGN_FIRST`].
+/// Fraction of the final move (and of its alignment) spent speeding up, and again slowing
+/// down: a trapezoidal speed profile, whose peak is 1/(1 − r) of the mean (a cubic's is
+/// 1.5): the same leg speed limit flies a shorter move.
+pub const FINAL_RAMP: f64 = 0.25;
+
+/// The trapezoidal profile from 0 to 1 at `s` ∈ [0, 1]: speed ramps up over
+/// [`FINAL_RAMP`], holds, and ramps down; zero speed at both ends.
+fn trapezoid(s: f64) -> f64 {
+    let r = FINAL_RAMP;
+    let v = 1.0 / (1.0 - r);
+    let s = s.clamp(0.0, 1.0);
+    if s <= r {
+        v * s * s / (2.0 * r)
+    } else if s >= 1.0 - r {
+        1.0 - v * (1.0 - s) * (1.0 - s) / (2.0 * r)
+    } else {
+        v * (r / 2.0 + (s - r))
+    }
+}
+
+/// The final move at fraction `s` ∈ [0, 1]: Z from z0 to z1 on the trapezoid, plus the
+/// Hermite term s(1 − s)² that starts it at the Z velocity v0 and ends it at rest; the
+/// other components on the trapezoid, finished at [`ALIGN_FIRST`].
 fn final_move(from: &ChaserPose, to: &ChaserPose, v0: f64, duration_s: f64, s: f64) -> ChaserPose {
-    let a = (s / ALIGN_FIRST).min(1.0);
-    let h = a * a * (3.0 - 2.0 * a);
+    let h = trapezoid(s / ALIGN_FIRST);
     let lerp = |a: f64, b: f64| a + (b - a) * h;
     let (z0, z1) = (from.position_mm.z, to.position_mm.z);
-    // Hermite basis: h00 z0 + h10 (v0 T) + h01 z1 + h11 (0).
-    let (s2, s3) = (s * s, s * s * s);
-    let z = (2.0 * s3 - 3.0 * s2 + 1.0) * z0
-        + (s3 - 2.0 * s2 + s) * v0 * duration_s
-        + (-2.0 * s3 + 3.0 * s2) * z1;
+    let z = z0 + (z1 - z0) * trapezoid(s) + s * (1.0 - s) * (1.0 - s) * v0 * duration_s;
     ChaserPose {
         position_mm: DVec3::new(
             lerp(from.position_mm.x, to.position_mm.x),
@@ -889,6 +905,27 @@ mod tests {
         assert!(cmd.pose.position_mm.z <= plan.pose(Phase::Start).position_mm.z + 1e-9);
         let later = c.predictor().predict(5.0).unwrap();
         assert_eq!(later.position_mm, target(0.0).position_mm);
+    }
+
+    #[test]
+    fn the_trapezoid_is_continuous_and_ends_at_rest() {
+        assert!(trapezoid(0.0).abs() < 1e-12);
+        assert!((trapezoid(1.0) - 1.0).abs() < 1e-12);
+        let h = 1e-6;
+        let speed = |s: f64| (trapezoid(s + h) - trapezoid(s - h)) / (2.0 * h);
+        assert!(speed(h).abs() < 1e-3 && speed(1.0 - h).abs() < 1e-3);
+        // Continuous at the ramps' ends, and the peak speed 1/(1 − r).
+        for s in [FINAL_RAMP, 1.0 - FINAL_RAMP] {
+            assert!((trapezoid(s + 1e-9) - trapezoid(s - 1e-9)).abs() < 1e-8);
+        }
+        assert!((speed(0.5) - 1.0 / (1.0 - FINAL_RAMP)).abs() < 1e-6);
+        // Monotone.
+        let mut last = 0.0;
+        for i in 0..=1000 {
+            let p = trapezoid(f64::from(i) / 1000.0);
+            assert!(p >= last - 1e-12);
+            last = p;
+        }
     }
 
     #[test]
