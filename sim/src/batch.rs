@@ -17,9 +17,10 @@
 
 use std::collections::BTreeMap;
 use std::fs::{self, OpenOptions};
-use std::io::{BufRead, Write};
+use std::io::{BufRead, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use controller::camera::Camera;
 use rand::{RngExt, SeedableRng};
@@ -405,7 +406,98 @@ pub struct Manifest {
     pub shard: [u64; 2],
 }
 
-fn read_runs(path: &Path) -> Result<Vec<RunLine>, BatchError> {
+/// Most runs in one batch (`--runs`).
+pub const MAX_RUNS: u64 = 10_000_000;
+
+/// Most parallel jobs per available core (`--jobs` is capped at this many times the cores).
+pub const JOBS_PER_CORE: usize = 4;
+
+/// The lock file of a batch or merge folder: one writer per folder.
+pub const LOCK_FILE: &str = ".docksim.lock";
+
+/// The record a merge leaves in its output folder (`merge.json`): which batch it merged.
+pub const MERGE_RECORD: &str = "merge.json";
+
+/// The most `--jobs` this machine takes: [`JOBS_PER_CORE`] × its available cores.
+pub fn max_jobs() -> usize {
+    JOBS_PER_CORE * std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
+}
+
+/// Holds `dir`'s advisory lock (the file [`LOCK_FILE`], holding the holder's PID) until
+/// dropped; refused when another process holds it.
+fn lock_folder(dir: &Path) -> Result<fs::File, BatchError> {
+    let path = dir.join(LOCK_FILE);
+    crate::output::check_file(&path).map_err(|why| io_err(&path, why))?;
+    let mut f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(|e| io_err(&path, format!("cannot open the lock file: {e}")))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(fs::TryLockError::WouldBlock) => {
+            let mut pid = String::new();
+            let _ = f.read_to_string(&mut pid);
+            let pid = pid.trim();
+            let by = if pid.is_empty() || pid.len() > 20 {
+                "another docksim".to_owned()
+            } else {
+                format!("another docksim (PID {pid})")
+            };
+            return Err(io_err(
+                dir,
+                format!(
+                    "folder in use by {by}: one batch or merge per folder at a time (lock {}); wait for it or use another --out",
+                    path.display()
+                ),
+            ));
+        }
+        Err(fs::TryLockError::Error(e)) => {
+            return Err(io_err(&path, format!("cannot lock the folder: {e}")));
+        }
+    }
+    let _ = f.set_len(0);
+    let _ = f.write_all(format!("{}\n", std::process::id()).as_bytes());
+    Ok(f)
+}
+
+/// Reads and parses a `batch.json`.
+fn read_manifest(path: &Path) -> Result<Manifest, BatchError> {
+    let bytes = fs::read(path).map_err(|e| io_err(path, format!("cannot read it: {e}")))?;
+    let text = String::from_utf8(bytes).map_err(|_| io_err(path, "not UTF-8 text"))?;
+    serde_json::from_str(&text).map_err(|e| io_err(path, format!("not a batch manifest: {e}")))
+}
+
+/// Why `r` does not belong to the batch `m` names, if it does not.
+fn foreign_line(r: &RunLine, m: &Manifest) -> Option<String> {
+    if r.index >= m.runs {
+        return Some(format!(
+            "run index {} is outside this batch of {} runs (batch.json)",
+            r.index, m.runs
+        ));
+    }
+    let want = run_seed(m.master_seed, r.index);
+    if r.seed != want {
+        return Some(format!(
+            "run {} has seed {}, but batch.json's master seed {} gives {want}: the line is another batch's",
+            r.index, r.seed, m.master_seed
+        ));
+    }
+    let [i, n] = m.shard;
+    if n > 0 && r.index % n != i {
+        return Some(format!(
+            "run {} is not in shard {i} of {n} (batch.json)",
+            r.index
+        ));
+    }
+    None
+}
+
+/// The runs of `path`, each checked against the manifest `m`: a line of another batch
+/// (a seed, an index or a shard that `m` does not give) is refused, naming its line.
+fn read_runs(path: &Path, m: &Manifest) -> Result<Vec<RunLine>, BatchError> {
     let Ok(f) = fs::File::open(path) else {
         return Ok(Vec::new());
     };
@@ -417,6 +509,12 @@ fn read_runs(path: &Path) -> Result<Vec<RunLine>, BatchError> {
         }
         // A line cut by a crash is skipped (that run is redone).
         if let Ok(r) = serde_json::from_str::<RunLine>(&line) {
+            if let Some(why) = foreign_line(&r, m) {
+                return Err(io_err(
+                    path,
+                    format!("line {}: {why}; refusing to adopt it", n + 1),
+                ));
+            }
             out.push(r);
         } else {
             eprintln!(
@@ -479,13 +577,32 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
     if opts.runs == 0 {
         return Err(BatchError::Option("--runs must be at least 1".into()));
     }
+    if opts.runs > MAX_RUNS {
+        return Err(BatchError::Option(format!(
+            "--runs {}: at most {MAX_RUNS} runs in one batch",
+            opts.runs
+        )));
+    }
     if opts.jobs == 0 {
         return Err(BatchError::Option("--jobs must be at least 1".into()));
     }
+    let jobs = if opts.jobs > max_jobs() {
+        eprintln!(
+            "docksim: --jobs {} capped at {} ({JOBS_PER_CORE} × the {} cores available)",
+            opts.jobs,
+            max_jobs(),
+            max_jobs() / JOBS_PER_CORE
+        );
+        max_jobs()
+    } else {
+        opts.jobs
+    };
     crate::check::check(scene)
         .map_err(|e| BatchError::Option(format!("the scene is refused: {e}")))?;
+    crate::output::check_dir(&opts.out).map_err(|why| io_err(&opts.out, why))?;
     fs::create_dir_all(&opts.out)
         .map_err(|e| io_err(&opts.out, format!("cannot create it: {e}")))?;
+    let _lock = lock_folder(&opts.out)?;
     let manifest = Manifest {
         scene: scene.name.clone(),
         scene_hash: scene_hash(scene),
@@ -495,8 +612,34 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
         shard: [opts.shard.0, opts.shard.1],
     };
     let mpath = opts.out.join("batch.json");
-    if let Ok(text) = fs::read_to_string(&mpath) {
-        let old: Manifest = serde_json::from_str(&text).map_err(|e| io_err(&mpath, e))?;
+    let rpath = opts.out.join("runs.jsonl");
+    for p in [&mpath, &rpath, &opts.out.join("summary.json")] {
+        crate::output::check_file(p).map_err(|why| io_err(p, why))?;
+    }
+    let has_runs = fs::metadata(&rpath).is_ok_and(|m| m.len() > 0);
+    let old = if fs::symlink_metadata(&mpath).is_ok() {
+        match read_manifest(&mpath) {
+            Ok(m) => Some(m),
+            Err(e) if has_runs => {
+                return Err(io_err(
+                    &mpath,
+                    format!(
+                        "{e}; {} holds runs whose batch is therefore unknown: refusing to adopt them (move runs.jsonl away or use another --out)",
+                        rpath.display()
+                    ),
+                ));
+            }
+            Err(_) => None,
+        }
+    } else if has_runs {
+        return Err(io_err(
+            &rpath,
+            "holds runs but the folder has no batch.json: whose batch they are is unknown; refusing to adopt them (move runs.jsonl away or use another --out)",
+        ));
+    } else {
+        None
+    };
+    if let Some(old) = old {
         if old != manifest {
             return Err(io_err(
                 &mpath,
@@ -521,11 +664,22 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
         let text = serde_json::to_string_pretty(&manifest).map_err(|e| io_err(&mpath, e))?;
         write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
     }
-    let rpath = opts.out.join("runs.jsonl");
-    let done: std::collections::HashSet<u64> = read_runs(&rpath)?.iter().map(|r| r.index).collect();
-    let todo: Vec<u64> = (0..opts.runs)
-        .filter(|k| k % opts.shard.1 == opts.shard.0 && !done.contains(k))
+    let done: std::collections::HashSet<u64> = read_runs(&rpath, &manifest)?
+        .iter()
+        .map(|r| r.index)
         .collect();
+    // The shard's indices, lazily: nothing is allocated in proportion to --runs.
+    let (shard_i, shard_n) = opts.shard;
+    let in_shard = if shard_i < opts.runs {
+        (opts.runs - shard_i).div_ceil(shard_n)
+    } else {
+        0
+    };
+    let todo_len = in_shard.saturating_sub(done.len() as u64);
+    let step = usize::try_from(shard_n).unwrap_or(usize::MAX);
+    let todo = (shard_i..opts.runs)
+        .step_by(step)
+        .filter(|k| !done.contains(k));
     let mut file = OpenOptions::new()
         .create(true)
         .append(true)
@@ -538,7 +692,7 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
     }
     let file = Mutex::new(file);
     let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(todo.len() as u64);
+        let b = indicatif::ProgressBar::new(todo_len);
         if let Ok(st) = indicatif::ProgressStyle::with_template(
             "{spinner} runs {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}",
         ) {
@@ -549,18 +703,22 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
         indicatif::ProgressBar::hidden()
     };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs)
+        .num_threads(jobs)
         .build()
-        .map_err(|e| BatchError::Option(format!("--jobs {}: {e}", opts.jobs)))?;
+        .map_err(|e| BatchError::Option(format!("--jobs {jobs}: {e}")))?;
     let write_error: Mutex<Option<BatchError>> = Mutex::new(None);
+    let ran = AtomicUsize::new(0);
     pool.install(|| {
-        todo.par_iter().for_each_init(
+        todo.par_bridge().for_each_init(
             || None::<FrameSource>,
-            |source, &k| {
+            |source, k| {
                 let line = run_one(scene, opts.seed, k, opts.prediction, source);
-                let text = serde_json::to_string(&line).unwrap_or_default();
+                ran.fetch_add(1, Ordering::Relaxed);
+                // The whole line, newline included, in one write.
+                let mut text = serde_json::to_string(&line).unwrap_or_default();
+                text.push('\n');
                 if let Ok(mut f) = file.lock() {
-                    let r = writeln!(f, "{text}").and_then(|()| f.flush());
+                    let r = f.write_all(text.as_bytes()).and_then(|()| f.flush());
                     if let Err(e) = r
                         && let Ok(mut w) = write_error.lock()
                     {
@@ -576,8 +734,11 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
     if let Some(e) = write_error.into_inner().ok().flatten() {
         return Err(e);
     }
-    let runs = read_runs(&rpath)?;
-    Ok((write_summary(&opts.out, &manifest, &runs)?, todo.len()))
+    let runs = read_runs(&rpath, &manifest)?;
+    Ok((
+        write_summary(&opts.out, &manifest, &runs)?,
+        ran.into_inner(),
+    ))
 }
 
 /// Wilson score interval of k successes in n at 95 %.
@@ -678,14 +839,74 @@ fn write_summary(dir: &Path, manifest: &Manifest, runs: &[RunLine]) -> Result<Va
     Ok(s)
 }
 
-/// Merges shard folders into `out`: the same runs and summary one machine gives.
+/// Merges shard folders into `out`: the same runs and summary one machine gives. Refuses
+/// a merge that covers fewer than the planned runs; see [`merge_with`].
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
+    merge_with(dirs, out, false)
+}
+
+/// Why `out` cannot take this merge (of the batch `m`), if it cannot: it must be new,
+/// empty, or the output of a merge of the same batch (its [`MERGE_RECORD`] says so).
+fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
+    let entries: Vec<String> = fs::read_dir(out)
+        .ok()?
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != LOCK_FILE)
+        .collect();
+    if entries.is_empty() {
+        return None;
+    }
+    let record = out.join(MERGE_RECORD);
+    let previous = fs::read(&record)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+        .and_then(|v| serde_json::from_value::<Manifest>(v.get("merge_of")?.clone()).ok());
+    match previous {
+        Some(p) if p == *m => None,
+        Some(p) => Some(format!(
+            "holds the merge of another batch (scene {} {}, seed {}, {} runs): merge into a new or empty folder",
+            p.scene, p.scene_hash, p.master_seed, p.runs
+        )),
+        None => {
+            let mut names = entries;
+            names.sort();
+            let shown = names.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
+            let what = if names.iter().any(|n| n == "batch.json") {
+                "holds a batch that no merge wrote"
+            } else {
+                "is not empty"
+            };
+            Some(format!(
+                "{what} ({shown}{}): refusing to overwrite it; merge into a new or empty folder",
+                if names.len() > 4 { ", ..." } else { "" }
+            ))
+        }
+    }
+}
+
+/// [`merge`]; with `partial`, a merge covering fewer than the planned runs is written too
+/// (the summary's `runs` and `runs_planned` say how many of how many).
+pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, BatchError> {
+    crate::output::check_dir(out).map_err(|why| io_err(out, why))?;
+    if let Ok(out_c) = fs::canonicalize(out) {
+        for d in dirs {
+            if fs::canonicalize(d).is_ok_and(|c| c == out_c) {
+                return Err(io_err(
+                    out,
+                    format!(
+                        "is one of the merge's inputs ({}): merging into an input would rewrite its shard; merge into a new or empty folder",
+                        d.display()
+                    ),
+                ));
+            }
+        }
+    }
     let mut manifest: Option<Manifest> = None;
     let mut runs: BTreeMap<u64, RunLine> = BTreeMap::new();
     for d in dirs {
         let mpath = d.join("batch.json");
-        let text = fs::read_to_string(&mpath).map_err(|e| io_err(&mpath, e))?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| io_err(&mpath, e))?;
+        let m = read_manifest(&mpath)?;
         if let Some(first) = &manifest {
             let same = (
                 first.scene_hash.as_str(),
@@ -711,7 +932,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
         } else {
             manifest = Some(m.clone());
         }
-        for r in read_runs(&d.join("runs.jsonl"))? {
+        for r in read_runs(&d.join("runs.jsonl"), &m)? {
             runs.entry(r.index).or_insert(r);
         }
     }
@@ -719,7 +940,29 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
         return Err(BatchError::Merge("no folders given".into()));
     };
     m.shard = [0, 1];
+    let covered = runs.len() as u64;
+    if covered < m.runs && !partial {
+        return Err(BatchError::Merge(format!(
+            "the folders hold {covered} of the batch's {} planned runs: give every shard (complete), or --partial to write a summary of these {covered}",
+            m.runs
+        )));
+    }
+    if let Some(why) = merge_target_refusal(out, &m) {
+        return Err(io_err(out, why));
+    }
     fs::create_dir_all(out).map_err(|e| io_err(out, format!("cannot create it: {e}")))?;
+    let _lock = lock_folder(out)?;
+    // Again under the lock: another merge may have written it meanwhile.
+    if let Some(why) = merge_target_refusal(out, &m) {
+        return Err(io_err(out, why));
+    }
+    // The record first: an interrupted merge can be redone into the same folder.
+    let rec = out.join(MERGE_RECORD);
+    let inputs: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    let text = serde_json::to_string_pretty(&json!({ "merge_of": m, "inputs": inputs }))
+        .map_err(|e| io_err(&rec, e))?
+        + "\n";
+    write_atomic(&rec, text.as_bytes()).map_err(|e| io_err(&rec, e))?;
     let mpath = out.join("batch.json");
     let text = serde_json::to_string_pretty(&m).map_err(|e| io_err(&mpath, e))?;
     write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
@@ -760,10 +1003,16 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> 
         prediction: Some(on),
         ..opts.clone()
     };
+    crate::output::check_dir(&opts.out).map_err(|why| io_err(&opts.out, why))?;
     run_batch(scene, &arm(true))?;
     run_batch(scene, &arm(false))?;
-    let on = read_runs(&arm(true).out.join("runs.jsonl"))?;
-    let off = read_runs(&arm(false).out.join("runs.jsonl"))?;
+    let read_arm = |on: bool| {
+        let dir = arm(on).out;
+        let m = read_manifest(&dir.join("batch.json"))?;
+        read_runs(&dir.join("runs.jsonl"), &m)
+    };
+    let on = read_arm(true)?;
+    let off = read_arm(false)?;
     let docked = |v: &[RunLine]| -> BTreeMap<u64, bool> {
         v.iter().map(|r| (r.index, r.outcome == "docked")).collect()
     };

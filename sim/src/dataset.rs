@@ -131,7 +131,9 @@ fn write_err(path: &Path, e: impl std::fmt::Display) -> DatasetError {
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+/// A target that exists and is not a regular file (a device, a FIFO, a folder) is refused.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    crate::output::check_file(path).map_err(std::io::Error::other)?;
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".partial");
     let tmp = PathBuf::from(tmp);
@@ -359,11 +361,24 @@ fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
     }
 }
 
+/// Most frames in one dataset (`--frames`).
+pub const MAX_FRAMES: u32 = 1_000_000;
+
 /// Generates the dataset; see the module doc.
 pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, DatasetError> {
     if opts.frames == 0 {
         return Err(DatasetError::Option("--frames must be at least 1".into()));
     }
+    if opts.frames > MAX_FRAMES {
+        return Err(DatasetError::Option(format!(
+            "--frames {}: at most {MAX_FRAMES} frames in one dataset",
+            opts.frames
+        )));
+    }
+    crate::output::check_dir(&opts.out).map_err(|reason| DatasetError::Output {
+        path: opts.out.clone(),
+        reason,
+    })?;
     if !(0.0..=1.0).contains(&opts.occluded_fraction) {
         return Err(DatasetError::Option(
             "--occluded-fraction must be within 0..=1".into(),
@@ -398,7 +413,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     let started = Instant::now();
     let bar = progress_bar(opts);
     let mut labels: BTreeMap<u32, FrameLabels> = BTreeMap::new();
-    let mut frame_ms = Vec::with_capacity(opts.frames as usize);
+    let mut frame_ms = Vec::new();
     // PNG encoding and writing run on two threads beside the renderer.
     let (tx, rx) = mpsc::sync_channel::<(u32, RgbaImage)>(4);
     let rx = Arc::new(Mutex::new(rx));

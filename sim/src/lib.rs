@@ -9,6 +9,7 @@ pub mod distributions;
 pub mod episode;
 pub mod frames;
 pub mod motion;
+pub mod output;
 pub mod plot;
 pub mod render;
 pub mod report;

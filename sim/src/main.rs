@@ -165,9 +165,13 @@ enum Command {
         /// The shard folders.
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
-        /// Output folder.
+        /// Output folder: new, empty, or the output of an earlier merge of the same batch
+        /// (never one of the inputs).
         #[arg(long)]
         out: PathBuf,
+        /// Write the merge even when the folders hold fewer than the batch's planned runs.
+        #[arg(long)]
+        partial: bool,
     },
     /// Paired runs with prediction on and off on the same seeds: table, paired
     /// difference with its interval, McNemar's test, a Fig. 16-style plot.
@@ -308,11 +312,19 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::Merge { dirs, out } => {
-            let summary = sim::batch::merge(&dirs, &out)?;
+        Command::Merge { dirs, out, partial } => {
+            let summary = sim::batch::merge_with(&dirs, &out, partial)?;
+            let (n, planned) = (
+                summary["runs"].as_u64().unwrap_or(0),
+                summary["runs_planned"].as_u64().unwrap_or(0),
+            );
+            if n < planned {
+                eprintln!(
+                    "docksim: warning: partial merge: {n} of the {planned} planned runs (--partial)"
+                );
+            }
             println!(
-                "merged {} runs into {}: success {:.3}",
-                summary["runs"],
+                "merged {n} of {planned} planned runs into {}: success {:.3}",
                 out.display(),
                 summary["success_rate"].as_f64().unwrap_or(0.0)
             );
@@ -359,6 +371,8 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let s = with_predictor(Scene::load(&scene)?, predictor);
             // The output folder first: an unwritable one fails before the episode runs.
+            sim::output::check_dir(&out)
+                .map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
             let opts = sim::episode::EpisodeOptions {
@@ -424,6 +438,7 @@ fn render(
     samples: Option<u32>,
 ) -> Result<()> {
     use sim::frames::{FrameSource, ViewKind, testbed_at};
+    sim::output::check_file(out).map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
     let mut scene = Scene::load(scene_path)?;
     sim::check::check(&scene).with_context(|| scene_path.display().to_string())?;
     if let Some(n) = samples {
@@ -472,6 +487,7 @@ fn step_response(
     out: &Path,
 ) -> Result<()> {
     use sim::world::rig::{Axis, RigConfig, step_response_with};
+    sim::output::check_file(out).map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
     let scene = Scene::load(scene_path)?;
     let chaser = scene.chaser.as_ref().with_context(|| {
         format!(

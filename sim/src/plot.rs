@@ -78,6 +78,7 @@ pub fn line_plot(
     if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
         return Err(err(&"no finite points to plot"));
     }
+    crate::output::check_file(path).map_err(|why| err(&why))?;
     let pad = 0.05 * (y1 - y0).max(1e-9);
     let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;

@@ -1,0 +1,56 @@
+//! Checks on output paths before anything is written: a writer never replaces a device,
+//! a FIFO, a socket or a folder with a regular file, and a folder output is a folder.
+
+use std::fs;
+use std::path::Path;
+
+fn kind(ft: &fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if ft.is_fifo() {
+            return "a FIFO";
+        }
+        if ft.is_socket() {
+            return "a socket";
+        }
+        if ft.is_char_device() {
+            return "a character device";
+        }
+        if ft.is_block_device() {
+            return "a block device";
+        }
+    }
+    if ft.is_dir() {
+        return "a folder";
+    }
+    if ft.is_file() {
+        return "a regular file";
+    }
+    "not a regular file"
+}
+
+/// `Err(why)` when `path` exists and is not a regular file (a symbolic link is followed:
+/// one to a device is refused too).
+pub fn check_file(path: &Path) -> Result<(), String> {
+    match fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) => Err(format!(
+            "exists and is {}, not a regular file: refusing to replace it",
+            kind(&m.file_type())
+        )),
+        Err(_) => Ok(()),
+    }
+}
+
+/// `Err(why)` when `path` exists and is not a folder.
+pub fn check_dir(path: &Path) -> Result<(), String> {
+    match fs::metadata(path) {
+        Ok(m) if m.is_dir() => Ok(()),
+        Ok(m) => Err(format!(
+            "exists and is {}, not a folder: refusing to write into it",
+            kind(&m.file_type())
+        )),
+        Err(_) => Ok(()),
+    }
+}
