@@ -617,9 +617,12 @@ impl Chaser {
         let tau = t_s - t0;
         if self.catch_at_end && tau >= prof.duration_s {
             // Phase 3 reached: the final move to the docking pose predicted for its end.
-            // Phase 3 reached: wait there for the next frame, then the final move.
+            // Phase 3 reached: wait there for the next frame, then the final move, from
+            // the command nearest the frame (the move starts slowly: at the frame the
+            // mechanism has not yet risen).
+            let lead = self.p.command_lead_s;
             self.stage = Stage::Poised {
-                until_s: self.next_frame_s(t_s - self.p.command_lead_s) + self.p.command_lead_s,
+                until_s: self.next_frame_s(t_s - lead) + 0.5 * lead,
             };
             return None;
         }

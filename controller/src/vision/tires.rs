@@ -542,7 +542,8 @@ pub(crate) fn split(
 /// each centroid becomes a rough 3-D point. Among every set of four blobs and every way to
 /// split it into a front pair and a rear pair, the one whose distances best match the
 /// gear's (front spacing, rear track, and |AB| = |AC|) wins; it must fit the gear
-/// (score below 1) and beat the runner-up clearly (by 1), or the labels are ambiguous.
+/// (score below 1) and beat the runner-up clearly (by 1, or, fitting within 0.1, by ten
+/// times and 0.5), or the labels are ambiguous.
 /// B and C are then told apart by the turn of the image triangle A→B→C, which seen from
 /// below is the gear's own; pixel order plays no part.
 pub(crate) fn label(
@@ -601,8 +602,12 @@ pub(crate) fn label(
             "no four blobs are spaced like the gear (best misfit {best:.2}, need < 1)"
         )));
     }
+    // Clear when the runner-up is worse by 1, or when the winner fits closely (misfit
+    // below 0.1: every distance within about 15 %) and the runner-up is ten times worse
+    // and plainly off (misfit over 0.5).
     if let Some(&(second, _)) = ranked.get(1)
         && second < best + 1.0
+        && !(best < 0.1 && second > 10.0 * best + 0.5)
     {
         return Err(Error::AmbiguousLabels(format!(
             "two labellings fit the gear almost equally (misfits {best:.2} and {second:.2})"
