@@ -33,24 +33,27 @@ fn kind(ft: &fs::FileType) -> &'static str {
 /// `Err(why)` when `path` exists and is not a regular file (a symbolic link is followed:
 /// one to a device is refused too).
 pub fn check_file(path: &Path) -> Result<(), String> {
-    match fs::metadata(path) {
-        Ok(m) if m.is_file() => Ok(()),
-        Ok(m) => Err(format!(
-            "exists and is {}, not a regular file: refusing to replace it",
-            kind(&m.file_type())
-        )),
-        Err(_) => Ok(()),
-    }
+    check_is(path, false)
 }
 
 /// `Err(why)` when `path` exists and is not a folder.
 pub fn check_dir(path: &Path) -> Result<(), String> {
-    match fs::metadata(path) {
-        Ok(m) if m.is_dir() => Ok(()),
-        Ok(m) => Err(format!(
+    check_is(path, true)
+}
+
+fn check_is(path: &Path, folder: bool) -> Result<(), String> {
+    let Ok(m) = fs::metadata(path) else {
+        return Ok(());
+    };
+    match (folder, m.is_dir(), m.is_file()) {
+        (true, true, _) | (false, _, true) => Ok(()),
+        (true, ..) => Err(format!(
             "exists and is {}, not a folder: refusing to write into it",
             kind(&m.file_type())
         )),
-        Err(_) => Ok(()),
+        (false, ..) => Err(format!(
+            "exists and is {}, not a regular file: refusing to replace it",
+            kind(&m.file_type())
+        )),
     }
 }

@@ -156,46 +156,20 @@ pub fn run_episode_with(
     source: &mut FrameSource,
 ) -> Result<EpisodeRecord, EpisodeError> {
     let started = Instant::now();
-    let mut scene = scene.clone();
-    if let Some(seed) = opts.seed
-        && let Some(e) = scene.episode.as_mut()
-    {
-        e.seed = seed;
-    }
-    check(&scene)?;
-    // The source may have served another scene (a batch worker): this run's camera
-    // effects and the default style, so that a run's frames never depend on the runs
-    // before it.
-    source.set_effects(scene.noise);
-    source.set_style(crate::render::TestbedStyle::default());
-    source.set_mount_error(opts.mount_error);
+    let (scene, tb) = prepare(scene, opts, source)?;
     let ctl = scene
         .controller
         .ok_or(EpisodeError::Missing("controller"))?;
-    let episode = scene.episode.ok_or(EpisodeError::Missing("episode"))?;
     let chaser_cfg = scene
         .chaser
         .clone()
         .ok_or(EpisodeError::Missing("chaser"))?;
-    let target_cfg = scene
-        .target
-        .clone()
-        .ok_or(EpisodeError::Missing("target"))?;
     let predictor = match opts.prediction {
         None => ctl.predictor,
         Some(false) => Predictor::Off,
         Some(true) if ctl.predictor == Predictor::Off => Predictor::Linear,
         Some(true) => ctl.predictor,
     };
-    // The target is already moving when the episode starts (the paper's target platform
-    // runs its motion before the chase): built at the motion's t = 0 pose, so no start-up
-    // step of the target's platform reaches the first frames.
-    let motion0 = target_cfg.motion.realize(episode.seed);
-    let tb = Testbed::new_posed(
-        &scene,
-        Some(&motion0.pose_at(&target_cfg.rest_pose(), 0.0)),
-        None,
-    )?;
     let believed = opts.controller_camera.unwrap_or(scene.camera);
     let locator = Locator::new(believed, scene.gear, scene.vision, scene.pose)
         .map_err(|e| EpisodeError::Controller(e.to_string()))?;
@@ -239,6 +213,16 @@ pub fn run_episode_controlled(
     controller: &mut dyn DockingController,
 ) -> Result<EpisodeRecord, EpisodeError> {
     let started = Instant::now();
+    let (scene, tb) = prepare(scene, opts, source)?;
+    fly(&scene, opts, source, tb, controller, started)
+}
+
+/// `scene` with `opts`' seed, checked, `source` set for this run, and the testbed built.
+fn prepare(
+    scene: &Scene,
+    opts: &EpisodeOptions,
+    source: &mut FrameSource,
+) -> Result<(Scene, Testbed), EpisodeError> {
     let mut scene = scene.clone();
     if let Some(seed) = opts.seed
         && let Some(e) = scene.episode.as_mut()
@@ -246,21 +230,26 @@ pub fn run_episode_controlled(
         e.seed = seed;
     }
     check(&scene)?;
+    // The source may have served another scene (a batch worker): this run's camera
+    // effects, mount and the default style, so that a run's frames never depend on the
+    // runs before it.
     source.set_effects(scene.noise);
     source.set_style(crate::render::TestbedStyle::default());
     source.set_mount_error(opts.mount_error);
     let target_cfg = scene
         .target
-        .clone()
+        .as_ref()
         .ok_or(EpisodeError::Missing("target"))?;
     let episode = scene.episode.ok_or(EpisodeError::Missing("episode"))?;
-    let motion0 = target_cfg.motion.realize(episode.seed);
-    let tb = Testbed::new_posed(
-        &scene,
-        Some(&motion0.pose_at(&target_cfg.rest_pose(), 0.0)),
-        None,
-    )?;
-    fly(&scene, opts, source, tb, controller, started)
+    // The target is already moving when the episode starts (the paper's target platform
+    // runs its motion before the chase): built at the motion's t = 0 pose, so no start-up
+    // step of the target's platform reaches the first frames.
+    let gear0 = target_cfg
+        .motion
+        .realize(episode.seed)
+        .pose_at(&target_cfg.rest_pose(), 0.0);
+    let tb = Testbed::new_posed(&scene, Some(&gear0), None)?;
+    Ok((scene, tb))
 }
 
 /// The loop itself, from a built testbed.
@@ -317,6 +306,11 @@ fn fly(
     // The set point's leg speeds over the current command period (feed-forward).
     let mut set_velocity: Option<[f64; 6]> = None;
     let kin = ChaserKinematics::new(chaser_cfg.clone());
+    // The legs' lengths at the set point in force (its feed-forward's start next period).
+    let mut set_to_lengths = {
+        use controller::guidance::OwnKinematics;
+        kin.leg_lengths_mm(&set_to)
+    };
     let mut encoder_rng = {
         use rand::SeedableRng;
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(episode.seed);
@@ -396,7 +390,9 @@ fn fly(
             set_step = step;
             {
                 use controller::guidance::OwnKinematics;
-                set_velocity = match (kin.leg_lengths_mm(&set_from), kin.leg_lengths_mm(&set_to)) {
+                let from_lengths = set_to_lengths;
+                set_to_lengths = kin.leg_lengths_mm(&set_to);
+                set_velocity = match (from_lengths, set_to_lengths) {
                     (Some(a), Some(b)) => Some(std::array::from_fn(|leg| {
                         (b[leg] - a[leg]) / ctl.command_period_s
                     })),
