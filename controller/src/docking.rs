@@ -9,9 +9,13 @@
 //! plugs in another by implementing the trait in their own crate, which needs only this
 //! one. Nothing here sees the simulator.
 
+use glam::{DVec2, DVec3};
+
+use crate::camera::Camera;
 use crate::gear::GearPose;
-use crate::guidance::{ChaseParams, Chaser, ChaserPose, Command, Stage};
-use crate::locate::Locator;
+use crate::guidance::{ChaseParams, Chaser, ChaserPose, Command, Mechanism, Stage, foremost_point};
+use crate::locate::{Hints, Locator, Method};
+use crate::pose::fit::{Occluder, PoseStd};
 use crate::vision::Frame;
 
 /// What a controller made of one frame (for the record; the controller keeps its pose).
@@ -25,6 +29,53 @@ pub struct FrameReport {
     pub tires_found: usize,
     /// Why no pose, in words.
     pub error: Option<String>,
+    /// How the pose was found (tracked, blobs, hypotheses).
+    pub method: Option<Method>,
+    /// RMS distance of the tires' outlines from the frame's edges at the pose, pixels.
+    pub rms_px: Option<f64>,
+    /// Standard deviations of the pose from its outline fit.
+    pub std: Option<PoseStd>,
+}
+
+/// The image region the chaser's own body covers, as the camera (at O1) sees it: the
+/// half-plane below the image of the mechanism's top edge through F, taken as a line
+/// along Y1 (as wide as the image, so wider than the mechanism: a conservative mask).
+/// `None` when F is not in front of the camera.
+pub fn own_body_occluder(camera: &Camera, mech: &Mechanism, own: &ChaserPose) -> Option<Occluder> {
+    let f = foremost_point(mech, own);
+    let mut top: Vec<DVec2> = (-12..=12)
+        .filter_map(|k| {
+            camera
+                .project_nav(f + DVec3::new(0.0, 50.0 * k as f64, 0.0))
+                .ok()
+        })
+        .collect();
+    if top.len() < 2 {
+        return None;
+    }
+    top.sort_by(|a, b| a.x.total_cmp(&b.x));
+    // Extend the edge beyond the image at both ends, then close below the image.
+    let (w, h) = (camera.width_px as f64, camera.height_px as f64);
+    let far = 4.0 * (w + h);
+    let extend = |a: DVec2, b: DVec2, x: f64| {
+        let d = b - a;
+        if d.x.abs() < 1e-9 {
+            DVec2::new(x, a.y)
+        } else {
+            a + d * ((x - a.x) / d.x)
+        }
+    };
+    let n = top.len();
+    let left = extend(top[0], top[1], -far);
+    let right = extend(top[n - 2], top[n - 1], w + far);
+    let mut polygon = vec![left];
+    polygon.extend(top);
+    polygon.push(right);
+    polygon.push(DVec2::new(w + far, h + far));
+    polygon.push(DVec2::new(-far, h + far));
+    Some(Occluder {
+        polygon_px: polygon,
+    })
 }
 
 /// Whether a controller is still chasing.
@@ -95,12 +146,31 @@ impl PaperController {
 
 impl DockingController for PaperController {
     fn on_frame(&mut self, now_s: f64, taken_s: f64, frame: &Frame<'_>) -> FrameReport {
-        let report = match self.locator.locate(frame, self.prior.as_ref()) {
+        // Tracking from the prediction for the frame's time (else the last pose), with
+        // the region its own body covers at that time masked out.
+        let predicted = self.chaser.predictor().predict(taken_s);
+        let occluders: Vec<Occluder> = self
+            .chaser
+            .own_pose_before(taken_s)
+            .and_then(|own| {
+                own_body_occluder(self.locator.camera(), &self.chaser.params().mechanism, &own)
+            })
+            .into_iter()
+            .collect();
+        let hints = Hints {
+            prior: predicted.as_ref().or(self.prior.as_ref()),
+            previous: self.prior.as_ref(),
+            occluders: &occluders,
+        };
+        let report = match self.locator.locate_with(frame, &hints) {
             Ok(loc) => FrameReport {
                 pose: Some(*loc.pose()),
                 keypoints_px: Some(loc.keypoints_px.map(|p| [p.x, p.y])),
                 tires_found: 4,
                 error: None,
+                method: Some(loc.method),
+                rms_px: loc.fit.as_ref().map(|f| f.rms_px),
+                std: loc.fit.as_ref().map(|f| f.std),
             },
             Err(e) => FrameReport {
                 pose: None,
@@ -111,6 +181,7 @@ impl DockingController for PaperController {
                     _ => 4,
                 },
                 error: Some(e.to_string()),
+                ..FrameReport::default()
             },
         };
         if report.pose.is_some() {

@@ -1,13 +1,200 @@
-//! Frame to pose in one call: vision, P3P, selection and model-based refinement.
+//! Frame to pose in one call: vision, P3P, selection, model-based refinement and the
+//! outline fit that checks (and tightens) every pose.
+//!
+//! Three ways to a pose, tried in order:
+//! 1. **Tracking** (a prior pose given, e.g. the predictor's for the frame's time): the
+//!    tires' outlines are fitted from the prior ([`crate::pose::fit`]); no whole-frame
+//!    vision. Overlapping tires are no obstacle: the model knows where each outline is
+//!    hidden.
+//! 2. **Blobs** (the paper's chain): four tire blobs (or three, the front pair seen as
+//!    one), labelled, their centroids refined against the model, P3P; then the outline
+//!    fit from that pose.
+//! 3. **Hypotheses** (cold start when the blobs do not give four tires or one labelling):
+//!    blobs that hold two overlapping tires are split into rough pseudo-tires, every
+//!    labelling that roughly fits the gear gives P3P candidates, each is fitted to the
+//!    outlines, and the one that explains the frame wins, if no other distinct pose
+//!    explains it about as well.
+//!
+//! A pose is returned only when its outline fit explains the frame
+//! ([`PoseFit::rejection`]); the fit's residual and standard deviations go with it.
 
-use glam::DVec2;
+use glam::{DQuat, DVec2, DVec3};
 use serde::Serialize;
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gear::{GearGeometry, GearPose};
+use crate::pose::fit::{self, FitOptions, FitScratch, Occluder, PoseFit};
 use crate::pose::{self, PoseConfig, PoseSolution};
-use crate::vision::{Detection, Frame, TireDetector, VisionConfig};
+use crate::vision::{Detection, Frame, TireDetector, VisionConfig, tires};
+
+/// Search range of the outline fit from a tracking prior, pixels: a prediction 12 px off
+/// is about 4 mm or 1.5° at the working distance, beyond the predictors' errors.
+pub const TRACK_SEARCH_PX: f64 = 12.0;
+
+/// Search range of the outline fit from the blobs' P3P pose, pixels.
+pub const POLISH_SEARCH_PX: f64 = 6.0;
+
+/// Search range of the outline fit from a cold-start hypothesis, pixels (pseudo-tire
+/// centroids of overlapping tires can be off by a third of a tire).
+pub const HYPOTHESIS_SEARCH_PX: f64 = 24.0;
+
+/// Largest |roll| returned, degrees: beyond it the half-turn symmetric outline of the
+/// tires cannot tell a camera below the gear's plane from one above it.
+pub const MAX_ROLL_DEG: f64 = 80.0;
+
+/// Most labellings tried in a cold start.
+pub const MAX_HYPOTHESES: usize = 6;
+
+/// Steps of the rotation about the line through two tires in a cold start's sweep.
+const SWEEP_STEPS: usize = 72;
+
+/// Rough poses from two blobs taken as two whole tires: each blob's centroid and size
+/// give a rough 3-D point (its long side is the tire's diameter); for every pair of
+/// blobs, every pair of tires they could be (with the model's distance between them
+/// within 30 % of the points'), and every rotation about the line through them, the
+/// pose that puts those tires there is scored by how much of the four tires' predicted
+/// interiors is dark in the binarized frame (probes behind `occluders` not counted),
+/// weighted by how many blobs lie on a predicted tire. Best first, up to `max`, each at least 5°
+/// or 10 mm from the ones before it.
+fn sweep_hypotheses(
+    camera: &Camera,
+    gear: &GearGeometry,
+    blobs: &[tires::TireBlob],
+    dark: &dyn Fn(DVec2) -> bool,
+    occluders: &[Occluder],
+    max: usize,
+) -> Vec<(f64, GearPose)> {
+    let focal = 0.5 * (camera.fx_px + camera.fy_px);
+    let diameter = 2.0 * gear.tire_radius_mm;
+    let points: Vec<DVec3> = blobs
+        .iter()
+        .map(|b| {
+            let depth = focal * diameter / b.size_px.x.max(1.0);
+            camera.cam_to_nav() * camera.pixel_to_cam_ray(b.centroid_px).unwrap_or(DVec3::Z) * depth
+        })
+        .collect();
+    let centres = gear.tire_centres();
+    let keypoints = gear.keypoints();
+    let r = gear.tire_radius_mm;
+    let half = 0.5 * gear.tire_width_mm;
+    // Interior probes of a tire, gear frame offsets from its centre.
+    let mut probes = vec![DVec3::ZERO];
+    for side in [-0.6 * half, 0.6 * half] {
+        for k in 0..6 {
+            let (sn, cs) = (k as f64 * std::f64::consts::TAU / 6.0).sin_cos();
+            probes.push(DVec3::new(0.6 * r * cs, side, 0.6 * r * sn));
+        }
+    }
+    let mut scored: Vec<(f64, GearPose)> = Vec::new();
+    for i in 0..points.len() {
+        for j in 0..points.len() {
+            if i == j {
+                continue;
+            }
+            let (pi, pj) = (points[i], points[j]);
+            let dn = pj - pi;
+            for ti in 0..4 {
+                for tj in 0..4 {
+                    if ti == tj || (ti < 2) == (tj < 2) && ti > tj {
+                        continue;
+                    }
+                    let dg = centres[tj] - centres[ti];
+                    let ratio = dn.length() / dg.length();
+                    if !(0.7..=1.3).contains(&ratio) {
+                        continue;
+                    }
+                    let align = DQuat::from_rotation_arc(dg.normalize(), dn.normalize());
+                    let mid_n = 0.5 * (pi + pj);
+                    let mid_g = 0.5 * (centres[ti] + centres[tj]);
+                    for k in 0..SWEEP_STEPS {
+                        let phi = k as f64 * std::f64::consts::TAU / SWEEP_STEPS as f64;
+                        let rot = DQuat::from_axis_angle(dn.normalize(), phi) * align;
+                        let t = mid_n - rot * mid_g;
+                        let mut hits = 0usize;
+                        let mut total = 0usize;
+                        let mut centres_px = [DVec2::ZERO; 4];
+                        for (cp, c) in centres_px.iter_mut().zip(&centres) {
+                            *cp = camera.project_nav(rot * *c + t).unwrap_or(DVec2::NAN);
+                            for p in &probes {
+                                let Ok(px) = camera.project_nav(rot * (*c + *p) + t) else {
+                                    total += 1;
+                                    continue;
+                                };
+                                // Behind the chaser's own body: unknown, not counted.
+                                if occluders.iter().any(|o| o.covers(px, 0.0)) {
+                                    continue;
+                                }
+                                total += 1;
+                                hits += usize::from(dark(px));
+                            }
+                        }
+                        if total < 12 {
+                            continue;
+                        }
+                        // Every blob should lie on one of the tires.
+                        let radius_px = focal * r / mid_n.length().max(1.0);
+                        let on_tires = blobs
+                            .iter()
+                            .filter(|b| {
+                                centres_px
+                                    .iter()
+                                    .any(|c| c.distance(b.centroid_px) < 1.2 * radius_px)
+                            })
+                            .count();
+                        let score = hits as f64 / total as f64
+                            * (0.5 + 0.5 * on_tires as f64 / blobs.len() as f64);
+                        if score < 0.5 {
+                            continue;
+                        }
+                        let kp = keypoints.map(|q| rot * q + t);
+                        if let Ok(pose) = pose::pose_from_keypoints(&kp) {
+                            scored.push((score, pose));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut out: Vec<(f64, GearPose)> = Vec::new();
+    for (score, pose) in scored {
+        if out.iter().any(|(_, q)| {
+            let (dp, da) = q.error_to(&pose);
+            dp < 10.0 && da < 5.0
+        }) {
+            continue;
+        }
+        out.push((score, pose));
+        if out.len() >= max {
+            break;
+        }
+    }
+    out
+}
+
+/// How the pose was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Outline fit from the caller's prior.
+    Tracked,
+    /// Four (or three) tire blobs, P3P, then the outline fit.
+    Blobs,
+    /// A cold-start hypothesis (overlapping tires), then the outline fit.
+    Hypotheses,
+}
+
+/// What the caller knows beyond the frame.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Hints<'a> {
+    /// A pose near the gear's at the frame's time (tracking); `None`: cold start.
+    pub prior: Option<&'a GearPose>,
+    /// The previous pose, for the P3P continuity rule.
+    pub previous: Option<&'a GearPose>,
+    /// Image regions the chaser's own body covers.
+    pub occluders: &'a [Occluder],
+}
 
 /// Largest relative difference between a blob's measured area and the area the solved
 /// pose predicts for it.
@@ -16,21 +203,29 @@ pub const AREA_TOLERANCE: f64 = 0.25;
 /// The result of [`Locator::locate`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Location {
-    /// What the vision measured (raw blob centroids and the keypoints from them).
-    pub detection: Detection,
-    /// Keypoints A, B, C after refinement (the estimated projections of the tire
-    /// midpoints), pixels. Equal to the detection's when refinement is off.
+    /// The pose: the outline fit's.
+    pub pose: GearPose,
+    /// How it was found.
+    pub method: Method,
+    /// The outline fit at the pose: residual, explained fraction, standard deviations
+    /// (`None` only from [`Locator::solve`], which stops at P3P).
+    pub fit: Option<PoseFit>,
+    /// What the blob vision measured (raw blob centroids and the keypoints from them);
+    /// `None` when tracking.
+    pub detection: Option<Detection>,
+    /// Keypoints A, B, C: the projections of the tire midpoints at the pose, pixels.
     pub keypoints_px: [DVec2; 3],
-    /// The P3P candidates and the selected pose.
-    pub solution: PoseSolution,
-    /// Refinement passes run.
+    /// The P3P candidates and the selected pose (before the outline fit); `None` when
+    /// tracking.
+    pub solution: Option<PoseSolution>,
+    /// Centroid refinement passes run.
     pub refine_passes: u32,
 }
 
 impl Location {
-    /// The selected pose.
+    /// The pose.
     pub fn pose(&self) -> &GearPose {
-        &self.solution.pose
+        &self.pose
     }
 }
 
@@ -41,6 +236,7 @@ pub struct Locator {
     gear: GearGeometry,
     pose: PoseConfig,
     detector: TireDetector,
+    scratch: FitScratch,
 }
 
 impl Locator {
@@ -59,6 +255,7 @@ impl Locator {
             gear,
             pose,
             detector: TireDetector::new(vision, camera, gear)?,
+            scratch: FitScratch::default(),
         })
     }
 
@@ -72,8 +269,83 @@ impl Locator {
         &self.gear
     }
 
-    /// Finds the gear in `frame` and solves its pose. `previous` feeds the continuity rule.
+    /// Finds the gear in `frame` from scratch and solves its pose. `previous` feeds the
+    /// continuity rule.
     pub fn locate(&mut self, frame: &Frame<'_>, previous: Option<&GearPose>) -> Result<Location> {
+        self.locate_with(
+            frame,
+            &Hints {
+                previous,
+                ..Hints::default()
+            },
+        )
+    }
+
+    fn fit_options(&self, search_px: f64) -> FitOptions {
+        FitOptions {
+            search_px,
+            min_contrast: f64::from(self.detector.config().min_contrast),
+            ..FitOptions::default()
+        }
+    }
+
+    fn outline_fit(
+        &mut self,
+        frame: &Frame<'_>,
+        start: &GearPose,
+        search_px: f64,
+        occluders: &[Occluder],
+    ) -> Result<PoseFit> {
+        let opts = self.fit_options(search_px);
+        fit::fit(
+            frame,
+            &self.camera,
+            &self.gear,
+            start,
+            occluders,
+            &opts,
+            &mut self.scratch,
+        )
+    }
+
+    /// A located pose from an accepted fit.
+    fn located(
+        &self,
+        fit: PoseFit,
+        method: Method,
+        detection: Option<Detection>,
+        solution: Option<PoseSolution>,
+        refine_passes: u32,
+    ) -> Result<Location> {
+        Ok(Location {
+            pose: fit.pose,
+            keypoints_px: pose::refine::projected_keypoints(&self.camera, &self.gear, &fit.pose)?,
+            method,
+            fit: Some(fit),
+            detection,
+            solution,
+            refine_passes,
+        })
+    }
+
+    /// Why a fitted pose is not returned, or `None`: the fit's own verdict, and a gear
+    /// seen nearly edge-on (|roll| over [`MAX_ROLL_DEG`]), where the outline cannot tell
+    /// whether the camera is above or below its plane (the model's half-turn symmetry).
+    fn refusal(fit: &PoseFit) -> Option<String> {
+        if fit.pose.roll_deg.abs() > MAX_ROLL_DEG {
+            return Some(format!(
+                "roll {:.1}°: the gear is seen nearly edge-on, from above or below its plane \
+                 alike",
+                fit.pose.roll_deg
+            ));
+        }
+        fit.rejection()
+    }
+
+    /// Finds the gear in `frame` with what the caller knows: tracking from `hints.prior`
+    /// when it explains the frame, else from scratch; outline samples inside
+    /// `hints.occluders` are not used.
+    pub fn locate_with(&mut self, frame: &Frame<'_>, hints: &Hints<'_>) -> Result<Location> {
         if frame.width() != self.camera.width_px || frame.height() != self.camera.height_px {
             return Err(Error::BadFrame(format!(
                 "the frame is {}×{} but the camera is {}×{}",
@@ -83,8 +355,157 @@ impl Locator {
                 self.camera.height_px
             )));
         }
-        let detection = self.detector.detect(frame)?;
-        self.solve(detection, previous)
+        if let Some(prior) = hints.prior {
+            let f = self.outline_fit(frame, prior, TRACK_SEARCH_PX, hints.occluders)?;
+            if Self::refusal(&f).is_none() {
+                return self.located(f, Method::Tracked, None, None, 0);
+            }
+        }
+        let (blobs, threshold) = self.detector.candidates_masked(frame, hints.occluders)?;
+        let blob_try = tires::label(&blobs, &self.camera, &self.gear).and_then(
+            |(order, keypoints_px, front_merged)| {
+                let detection = Detection {
+                    tires: order.map(|i| blobs[i]),
+                    keypoints_px,
+                    candidates: blobs.len(),
+                    front_merged,
+                    threshold,
+                };
+                self.solve_blobs(detection, hints.previous)
+            },
+        );
+        let first_error = match blob_try {
+            Ok((detection, solution, passes)) => {
+                let f =
+                    self.outline_fit(frame, &solution.pose, POLISH_SEARCH_PX, hints.occluders)?;
+                match Self::refusal(&f) {
+                    None => {
+                        return self.located(
+                            f,
+                            Method::Blobs,
+                            Some(detection),
+                            Some(solution),
+                            passes,
+                        );
+                    }
+                    Some(why) => Error::Inconsistent(why),
+                }
+            }
+            Err(e) => e,
+        };
+        self.hypotheses(frame, &blobs, threshold, hints.occluders)
+            .map_err(|e| match e {
+                // Nothing better to say than the blobs' own reason.
+                None => first_error,
+                Some(e) => e,
+            })
+    }
+
+    /// The cold start's hypotheses (see the module docs). `Err(None)`: no hypothesis
+    /// explained the frame.
+    fn hypotheses(
+        &mut self,
+        frame: &Frame<'_>,
+        blobs: &[tires::TireBlob],
+        threshold: u8,
+        occluders: &[Occluder],
+    ) -> std::result::Result<Location, Option<Error>> {
+        let mut all: Vec<tires::TireBlob> = blobs.to_vec();
+        all.extend_from_slice(self.detector.pieces());
+        all.truncate(12);
+        let labellings = tires::label_ranked(&all, &self.camera, &self.gear, MAX_HYPOTHESES);
+        let sweeps = {
+            let det = &self.detector;
+            sweep_hypotheses(
+                &self.camera,
+                &self.gear,
+                blobs,
+                &|px| det.is_dark(px),
+                occluders,
+                MAX_HYPOTHESES,
+            )
+        };
+        // (fit, detection)
+        let mut explained: Vec<(PoseFit, Option<Detection>)> = Vec::new();
+        for (_, start) in sweeps {
+            let Ok(f) = self.outline_fit(frame, &start, HYPOTHESIS_SEARCH_PX, occluders) else {
+                continue;
+            };
+            if Self::refusal(&f).is_some() {
+                continue;
+            }
+            if !explained.iter().any(|(g, _)| {
+                let (dp, da) = g.pose.error_to(&f.pose);
+                dp < 1.0 && da < 0.3
+            }) {
+                explained.push((f, None));
+            }
+            if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+                break;
+            }
+        }
+        let labellings = if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+            Vec::new()
+        } else {
+            labellings
+        };
+        for (order, keypoints_px, front_merged) in labellings {
+            let Ok(cands) = pose::candidates(&self.camera, &self.gear, &self.pose, &keypoints_px)
+            else {
+                continue;
+            };
+            for c in cands {
+                if c.pose.roll_deg.abs() > 90.0 {
+                    continue;
+                }
+                let Ok(f) = self.outline_fit(frame, &c.pose, HYPOTHESIS_SEARCH_PX, occluders)
+                else {
+                    continue;
+                };
+                if Self::refusal(&f).is_some() {
+                    continue;
+                }
+                if explained.iter().any(|(g, _)| {
+                    let (dp, da) = g.pose.error_to(&f.pose);
+                    dp < 1.0 && da < 0.3
+                }) {
+                    continue;
+                }
+                explained.push((
+                    f,
+                    Some(Detection {
+                        tires: order.map(|i| all[i]),
+                        keypoints_px,
+                        candidates: all.len(),
+                        front_merged,
+                        threshold,
+                    }),
+                ));
+            }
+            // A hypothesis that explains nearly every sample settles it.
+            if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+                break;
+            }
+        }
+        let score = |f: &PoseFit| f.inlier_fraction() - 0.1 * f.rms_px;
+        explained.sort_by(|a, b| score(&b.0).total_cmp(&score(&a.0)));
+        let mut it = explained.into_iter();
+        let Some((best, detection)) = it.next() else {
+            return Err(None);
+        };
+        if let Some((second, _)) = it.next()
+            && score(&second) > score(&best) - 0.03
+        {
+            let (dp, da) = best.pose.error_to(&second.pose);
+            return Err(Some(Error::AmbiguousLabels(format!(
+                "two poses {dp:.1} mm and {da:.1}° apart explain the tires' outlines alike \
+                 ({:.0} % and {:.0} %)",
+                100.0 * best.inlier_fraction(),
+                100.0 * second.inlier_fraction()
+            ))));
+        }
+        self.located(best, Method::Hypotheses, detection, None, 0)
+            .map_err(Some)
     }
 
     /// The blobs' areas must match what the solved pose predicts (within
@@ -116,8 +537,31 @@ impl Locator {
         Ok(())
     }
 
-    /// Solves the pose from a ready detection (the part of [`Self::locate`] after vision).
+    /// Solves the pose from a ready detection: the blob path of [`Self::locate`] after
+    /// vision, without the outline fit (the paper's chain).
     pub fn solve(&self, detection: Detection, previous: Option<&GearPose>) -> Result<Location> {
+        let (detection, solution, passes) = self.solve_blobs(detection, previous)?;
+        Ok(Location {
+            pose: solution.pose,
+            method: Method::Blobs,
+            fit: None,
+            keypoints_px: pose::refine::projected_keypoints(
+                &self.camera,
+                &self.gear,
+                &solution.pose,
+            )?,
+            detection: Some(detection),
+            solution: Some(solution),
+            refine_passes: passes,
+        })
+    }
+
+    /// The blob path: keypoint refinement, P3P, selection and the area check.
+    fn solve_blobs(
+        &self,
+        detection: Detection,
+        previous: Option<&GearPose>,
+    ) -> Result<(Detection, PoseSolution, u32)> {
         let raw = detection.keypoints_px;
         let (cam, gear, cfg) = (&self.camera, &self.gear, &self.pose);
         let mut keypoints = raw;
@@ -157,11 +601,6 @@ impl Locator {
             }
             r => r?,
         }
-        Ok(Location {
-            detection,
-            keypoints_px: keypoints,
-            solution,
-            refine_passes: passes,
-        })
+        Ok((detection, solution, passes))
     }
 }

@@ -678,7 +678,7 @@ fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {
     let locate_ms = t1.elapsed().as_secs_f64() * 1e3;
     let p = location.pose();
     let [a, b, c] = location.keypoints_px;
-    let sol = &location.solution;
+    let sol = location.solution.as_ref();
     let out = json!({
         "image": image_path.display().to_string(),
         "scene": scene_path.display().to_string(),
@@ -688,8 +688,20 @@ fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {
             "x_mm": p.position_mm.x, "y_mm": p.position_mm.y, "z_mm": p.position_mm.z,
             "roll_deg": p.roll_deg, "pitch_deg": p.pitch_deg, "yaw_deg": p.yaw_deg,
         },
-        "solver": sol.solver,
-        "selection": {
+        "method": location.method,
+        "confidence": location.fit.as_ref().map(|f| json!({
+            "rms_px": f.rms_px,
+            "explained_fraction": f.inlier_fraction(),
+            "outline_samples": f.samples,
+            "outline_samples_per_tire": f.tire_samples,
+            "explained_per_tire": f.tire_inliers,
+            "std": {
+                "x_mm": f.std.position_mm[0], "y_mm": f.std.position_mm[1], "z_mm": f.std.position_mm[2],
+                "roll_deg": f.std.roll_deg, "pitch_deg": f.std.pitch_deg, "yaw_deg": f.std.yaw_deg,
+            },
+        })),
+        "solver": sol.map(|s| s.solver),
+        "selection": sol.map(|sol| json!({
             "rule": sol.rule,
             "selected": sol.selected,
             "candidates": sol.candidates.iter().map(|c| json!({
@@ -697,14 +709,14 @@ fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {
                 "roll_deg": c.pose.roll_deg, "pitch_deg": c.pose.pitch_deg, "yaw_deg": c.pose.yaw_deg,
                 "positive_branch": c.positive_branch,
             })).collect::<Vec<_>>(),
-        },
-        "raw_keypoints_px": location.detection.keypoints_px.map(|k| [k.x, k.y]),
+        })),
+        "raw_keypoints_px": location.detection.as_ref().map(|d| d.keypoints_px.map(|k| [k.x, k.y])),
         "refine_passes": location.refine_passes,
-        "tires": location.detection.tires.iter().map(|t| json!({
+        "tires": location.detection.as_ref().map(|d| d.tires.iter().map(|t| json!({
             "centroid_px": [t.centroid_px.x, t.centroid_px.y],
             "area_px": t.area_px, "size_px": [t.size_px.x, t.size_px.y], "bbox_px": t.bbox_px,
-        })).collect::<Vec<_>>(),
-        "threshold": location.detection.threshold,
+        })).collect::<Vec<_>>()),
+        "threshold": location.detection.as_ref().map(|d| d.threshold),
         "timing_ms": { "decode": decode_ms, "locate": locate_ms },
     });
     let text = if pretty {

@@ -182,7 +182,9 @@ fn frames_csv(rec: &EpisodeRecord) -> String {
     for k in KEYPOINTS {
         let _ = write!(out, ",{k}_x_px,{k}_y_px");
     }
-    out.push('\n');
+    out.push_str(
+        ",method,rms_px,std_x_mm,std_y_mm,std_z_mm,std_roll_deg,std_pitch_deg,std_yaw_deg\n",
+    );
     for f in &rec.frames {
         let _ = write!(
             out,
@@ -197,6 +199,28 @@ fn frames_csv(rec: &EpisodeRecord) -> String {
                 for p in kp {
                     let _ = write!(out, ",{},{}", p[0], p[1]);
                 }
+            }
+            None => out.push_str(",,,,,,"),
+        }
+        let method = f.method.map(|m| match m {
+            controller::locate::Method::Tracked => "tracked",
+            controller::locate::Method::Blobs => "blobs",
+            controller::locate::Method::Hypotheses => "hypotheses",
+        });
+        let _ = write!(
+            out,
+            ",{},{}",
+            method.unwrap_or_default(),
+            f.rms_px.map(|v| v.to_string()).unwrap_or_default()
+        );
+        match &f.std {
+            Some(s) => {
+                let [x, y, z] = s.position_mm;
+                let _ = write!(
+                    out,
+                    ",{x},{y},{z},{},{},{}",
+                    s.roll_deg, s.pitch_deg, s.yaw_deg
+                );
             }
             None => out.push_str(",,,,,,"),
         }
@@ -670,6 +694,9 @@ mod tests {
                 located: i != 5,
                 error: (i == 5).then(|| "only \"2\" tires".to_owned()),
                 keypoints_px: (i != 5).then_some([[600.0, 500.0], [700.0, 450.0], [700.0, 550.0]]),
+                method: None,
+                rms_px: None,
+                std: None,
             })
             .collect();
         let predictions = (0..8)
@@ -789,10 +816,11 @@ mod tests {
         let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
         let rows: Vec<&str> = frames.lines().collect();
         assert_eq!(rows.len(), 1 + rec.frames.len());
-        assert_eq!(rows[0].split(',').count(), 10);
+        // t, tires, located, error, 3 keypoints × 2, method, rms, 6 standard deviations.
+        assert_eq!(rows[0].split(',').count(), 18);
         assert!(rows[6].contains("\"only \"\"2\"\" tires\""));
-        assert!(rows[6].ends_with(",,,,,,"));
-        assert_eq!(rows[1].split(',').count(), 10);
+        assert!(rows[6].ends_with(",,,,,,,,,,,,,,"));
+        assert_eq!(rows[1].split(',').count(), 18);
 
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("episode.json")).unwrap()).unwrap();

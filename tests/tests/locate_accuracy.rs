@@ -4,11 +4,13 @@
 
 use controller::camera::Camera;
 use controller::gear::{GearGeometry, GearPose};
+use controller::locate::{Hints, Method};
+use controller::pose::fit::Occluder;
 use controller::pose::{PoseConfig, refine};
 use controller::synthetic::SyntheticFrame;
 use controller::vision::{Frame, VisionConfig};
 use controller::{Error, Locator};
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -125,8 +127,10 @@ fn front_pair_seen_as_one_blob_still_gives_the_pose() {
 }
 
 #[test]
-fn touching_front_and_rear_tires_are_refused_not_misread() {
-    // A front tire's image touching a rear one's: three blobs that are not a gear's.
+fn overlapping_front_and_rear_tires_are_located() {
+    // Rolled 28°, a front tire's image overlaps a rear one's: three blobs, one of them two
+    // tires. Refused before the outline fit; now located from scratch (a cold-start
+    // hypothesis) and, from a prior 4 mm and 1.5° off, by tracking.
     let mut loc = locator();
     let truth = GearPose {
         position_mm: DVec3::new(400.0, 0.0, -111.2),
@@ -136,16 +140,30 @@ fn touching_front_and_rear_tires_are_refused_not_misread() {
     let img = SyntheticFrame::default()
         .draw(loc.camera(), loc.gear(), &truth)
         .expect("draws");
-    match loc.locate(&Frame::from_rgba(&img), None) {
-        Err(e) => assert!(e.is_no_target(), "{e}"),
-        Ok(l) => {
-            let (dp, da) = l.pose().error_to(&truth);
-            assert!(
-                dp < 1.5 && da < 0.5,
-                "a pose was returned, and it is wrong: {dp} mm {da} deg"
-            );
-        }
-    }
+    let frame = Frame::from_rgba(&img);
+    let cold = loc.locate(&frame, None).expect("located from scratch");
+    assert_eq!(cold.method, Method::Hypotheses);
+    let (dp, da) = cold.pose().error_to(&truth);
+    assert!(dp < 1.5 && da < 0.5, "{dp} mm {da} deg");
+    let prior = GearPose {
+        position_mm: truth.position_mm + DVec3::new(4.0, -3.0, 2.0),
+        roll_deg: 26.5,
+        ..truth
+    };
+    let tracked = loc
+        .locate_with(
+            &frame,
+            &Hints {
+                prior: Some(&prior),
+                ..Hints::default()
+            },
+        )
+        .expect("tracked");
+    assert_eq!(tracked.method, Method::Tracked);
+    let (dp, da) = tracked.pose().error_to(&truth);
+    assert!(dp < 1.5 && da < 0.5, "{dp} mm {da} deg");
+    let fit = tracked.fit.expect("fitted");
+    assert!(fit.rms_px < 0.5 && fit.inlier_fraction() > 0.9, "{fit:?}");
 }
 
 #[test]
@@ -176,7 +194,7 @@ fn missing_tires_are_no_target() {
         .expect("clean frame");
     for hidden in 1..=4 {
         let mut img = clean.clone();
-        for t in &found.detection.tires[..hidden] {
+        for t in &found.detection.as_ref().expect("found by its blobs").tires[..hidden] {
             let [x0, y0, x1, y1] = t.bbox_px;
             for y in y0.saturating_sub(3)..(y1 + 3).min(img.height()) {
                 for x in x0.saturating_sub(3)..(x1 + 3).min(img.width()) {
@@ -226,4 +244,125 @@ fn distorted_lens_is_undone() {
         kp < 0.5 && dp < 0.5 && da < 0.2,
         "{kp:.3} px, {dp:.3} mm, {da:.3} deg"
     );
+}
+
+/// A uniform draw in ±`half`.
+fn within(rng: &mut ChaCha8Rng, half: f64) -> f64 {
+    rng.random_range(-half..half)
+}
+
+#[test]
+fn random_motion_range_poses_are_located_from_scratch_and_tracking() {
+    // The acceptance: 200 random poses over the motion range (rest ± 30 mm in X
+    // and Y, ± 19 mm in Z, ± 10° per angle; another seed than `vision_ranges`'s 11): at
+    // least 198 within the paper's 1.5 mm and 0.5° (Fig. 15), none returned further off
+    // than 3 mm or 1°; tracking from a prior off by up to 5 mm and 2° per component.
+    let mut loc = locator();
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let rest = DVec3::new(400.0, 0.0, -111.2);
+    let (mut right, mut worst_mm, mut worst_deg) = ([0usize; 2], 0.0f64, 0.0f64);
+    for _ in 0..200 {
+        let truth = GearPose {
+            position_mm: rest
+                + DVec3::new(
+                    within(&mut rng, 30.0),
+                    within(&mut rng, 30.0),
+                    within(&mut rng, 19.0),
+                ),
+            roll_deg: within(&mut rng, 10.0),
+            pitch_deg: within(&mut rng, 10.0),
+            yaw_deg: within(&mut rng, 10.0),
+        };
+        let prior = GearPose {
+            position_mm: truth.position_mm
+                + DVec3::new(
+                    within(&mut rng, 5.0),
+                    within(&mut rng, 5.0),
+                    within(&mut rng, 5.0),
+                ),
+            roll_deg: truth.roll_deg + within(&mut rng, 2.0),
+            pitch_deg: truth.pitch_deg + within(&mut rng, 2.0),
+            yaw_deg: truth.yaw_deg + within(&mut rng, 2.0),
+        };
+        let img = SyntheticFrame::default()
+            .draw(loc.camera(), loc.gear(), &truth)
+            .expect("draws");
+        let frame = Frame::from_rgba(&img);
+        for (k, p) in [None, Some(&prior)].into_iter().enumerate() {
+            let hints = Hints {
+                prior: p,
+                ..Hints::default()
+            };
+            if let Ok(l) = loc.locate_with(&frame, &hints) {
+                let (dp, da) = l.pose().error_to(&truth);
+                worst_mm = worst_mm.max(dp);
+                worst_deg = worst_deg.max(da);
+                right[k] += usize::from(dp < 1.5 && da < 0.5);
+            }
+        }
+    }
+    eprintln!("right {right:?} of 200; worst returned {worst_mm:.3} mm {worst_deg:.3}°");
+    assert!(right[0] >= 198, "from scratch: {} of 200", right[0]);
+    assert!(right[1] >= 198, "tracking: {} of 200", right[1]);
+    assert!(
+        worst_mm < 3.0 && worst_deg < 1.0,
+        "{worst_mm} mm {worst_deg}°"
+    );
+}
+
+#[test]
+fn a_wall_over_half_the_rear_tires_is_masked_or_refused_never_misread() {
+    // The chaser's front wall (mid grey) rising over the lower half of both rear tires.
+    let mut loc = locator();
+    let truth = GearPose {
+        position_mm: DVec3::new(405.0, 6.0, -108.0),
+        roll_deg: 3.0,
+        pitch_deg: -2.0,
+        yaw_deg: 4.0,
+    };
+    let mut img = SyntheticFrame::default()
+        .draw(loc.camera(), loc.gear(), &truth)
+        .expect("draws");
+    let cents = refine::silhouette_centroids(loc.camera(), loc.gear(), &truth).expect("projects");
+    let cut = 0.5 * (cents[2].y + cents[3].y);
+    for (_, y, p) in img.enumerate_pixels_mut() {
+        if f64::from(y) + 0.5 > cut {
+            *p = image::Rgba([120, 120, 120, 255]);
+        }
+    }
+    let frame = Frame::from_rgba(&img);
+    // Told where its body is: fitted from the visible outline.
+    let wall = Occluder {
+        polygon_px: vec![
+            DVec2::new(-10.0, cut),
+            DVec2::new(1290.0, cut),
+            DVec2::new(1290.0, 1100.0),
+            DVec2::new(-10.0, 1100.0),
+        ],
+    };
+    for prior in [None, Some(&truth)] {
+        let hints = Hints {
+            prior,
+            occluders: std::slice::from_ref(&wall),
+            ..Hints::default()
+        };
+        let l = loc
+            .locate_with(&frame, &hints)
+            .expect("located with the mask");
+        let (dp, da) = l.pose().error_to(&truth);
+        assert!(dp < 1.5 && da < 0.5, "{:?}: {dp} mm {da}°", l.method);
+        let fit = l.fit.expect("fitted");
+        assert!(
+            fit.tire_samples[2] > 0 && fit.tire_samples[3] > 0,
+            "{fit:?}"
+        );
+    }
+    // Not told: right, or refused with a reason; never a wrong pose.
+    match loc.locate(&frame, None) {
+        Ok(l) => {
+            let (dp, da) = l.pose().error_to(&truth);
+            assert!(dp < 1.5 && da < 0.5, "a wrong pose: {dp} mm {da}°");
+        }
+        Err(e) => assert!(!e.to_string().is_empty()),
+    }
 }

@@ -322,6 +322,21 @@ impl Chaser {
         }
     }
 
+    /// The chaser's own pose (from its encoders) at `t_s`: the reading nearest before it
+    /// within the last [`OWN_HISTORY_S`].
+    pub fn own_pose_before(&self, t_s: f64) -> Option<ChaserPose> {
+        self.own_history
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= t_s + 1e-9)
+            .map(|(_, o)| *o)
+    }
+
+    /// The chase's settings.
+    pub fn params(&self) -> &ChaseParams {
+        &self.p
+    }
+
     /// Whether a frame taken at `taken_s` of the gear at `pose` can be trusted. Before the
     /// final move the plan vouches for it (F is kept below the sight lines). Taken after
     /// the final move began, it is trusted only if the chaser's own pose at that time (the
@@ -331,12 +346,7 @@ impl Chaser {
         let catching = self
             .catch_started_s
             .is_some_and(|t0| taken_s > t0 - self.p.command_lead_s + 1e-6);
-        let own = self
-            .own_history
-            .iter()
-            .rev()
-            .find(|(t, _)| *t <= taken_s + 1e-9)
-            .map(|(_, o)| *o);
+        let own = self.own_pose_before(taken_s);
         if !catching {
             // Phases 1-3: the plan keeps F below the sight lines.
             return true;

@@ -103,14 +103,14 @@ pub struct PoseSolution {
     pub solver: &'static str,
 }
 
-/// Solves the pose from keypoints A, B, C (pixels, as in the image).
-pub fn solve_pose(
+/// Every P3P candidate pose for keypoints A, B, C (pixels, as in the image), before any
+/// selection.
+pub fn candidates(
     camera: &Camera,
     gear: &GearGeometry,
     config: &PoseConfig,
     keypoints_px: &[DVec2; 3],
-    previous: Option<&GearPose>,
-) -> Result<PoseSolution> {
+) -> Result<Vec<Candidate>> {
     let mut bearings = [DVec3::ZERO; 3];
     for (b, kp) in bearings.iter_mut().zip(keypoints_px) {
         *b = camera.pixel_to_cam_ray(*kp)?;
@@ -146,6 +146,19 @@ pub fn solve_pose(
     if candidates.is_empty() {
         return Err(Error::NoRealRoot);
     }
+    Ok(candidates)
+}
+
+/// Solves the pose from keypoints A, B, C (pixels, as in the image).
+pub fn solve_pose(
+    camera: &Camera,
+    gear: &GearGeometry,
+    config: &PoseConfig,
+    keypoints_px: &[DVec2; 3],
+    previous: Option<&GearPose>,
+) -> Result<PoseSolution> {
+    let candidates = candidates(camera, gear, config, keypoints_px)?;
+    let model = gear.keypoints();
     let (selected, rule) = match (config.selection, previous) {
         (Selection::Continuity, Some(prev)) => {
             let prev_pts = model.map(|p| prev.to_nav(p));

@@ -5,9 +5,10 @@
 
 pub mod attitude;
 pub mod estimate;
+pub mod fit;
 pub mod p3p;
 pub mod refine;
 
 pub use attitude::{RollCorrection, circumcentre, pose_from_keypoints};
-pub use estimate::{Candidate, PoseConfig, PoseSolution, Selection, solve_pose};
+pub use estimate::{Candidate, PoseConfig, PoseSolution, Selection, candidates, solve_pose};
 pub use p3p::{P3pError, P3pMethod, P3pSolution, P3pSolutions};

@@ -10,6 +10,7 @@ use super::tires::{self, TireBlob};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gear::GearGeometry;
+use crate::pose::fit::Occluder;
 
 /// What the vision found in one frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -40,6 +41,9 @@ pub struct TireDetector {
     labels: Vec<u32>,
     parent: Vec<u32>,
     row: Vec<u8>,
+    /// Pseudo-tires of the last frame's large blobs that are no tire (two tires
+    /// overlapping), by [`tires::two_means`].
+    pieces: Vec<TireBlob>,
 }
 
 impl TireDetector {
@@ -59,6 +63,7 @@ impl TireDetector {
             labels: Vec::new(),
             parent: Vec::new(),
             row: Vec::new(),
+            pieces: Vec::new(),
         })
     }
 
@@ -69,6 +74,17 @@ impl TireDetector {
 
     /// Every blob that passes the outline test, measured at full resolution, largest first.
     pub fn candidates(&mut self, frame: &Frame<'_>) -> Result<(Vec<TireBlob>, u8)> {
+        self.candidates_masked(frame, &[])
+    }
+
+    /// [`Self::candidates`], with the cells inside `occluders` (the chaser's own body)
+    /// taken as background: a tire partly behind them is its visible part, never merged
+    /// with the wall.
+    pub fn candidates_masked(
+        &mut self,
+        frame: &Frame<'_>,
+        occluders: &[Occluder],
+    ) -> Result<(Vec<TireBlob>, u8)> {
         let cfg = self.config;
         let s = cfg.downsample as usize;
         if (frame.width() as usize) < 8 * s || (frame.height() as usize) < 8 * s {
@@ -104,6 +120,21 @@ impl TireDetector {
         };
         let (w, h) = (self.grid.width, self.grid.height);
         binary::binarize_dark(&self.grid, threshold, &mut self.mask);
+        if !occluders.is_empty() {
+            let sc = self.grid.scale as f64;
+            let mut spans = Vec::new();
+            for gy in 0..h {
+                let row = &mut self.mask[gy * w..(gy + 1) * w];
+                for oc in occluders {
+                    oc.row_spans((gy as f64 + 0.5) * sc, &mut spans);
+                    for &(x0, x1) in &spans {
+                        let a = ((x0 / sc - 0.5).ceil().max(0.0) as usize).min(w);
+                        let b = ((x1 / sc - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
+                        row[a..b.max(a)].fill(0);
+                    }
+                }
+            }
+        }
         binary::edges(&self.mask, w, h, &mut self.edges);
         let comps = tires::components(
             &self.mask,
@@ -132,17 +163,58 @@ impl TireDetector {
                 accepted.push((k, b));
             }
         }
+        self.pieces.clear();
         if accepted.len() < 4 {
-            self.split_merged(frame, &comps, &levels, threshold, &mut accepted);
+            let replaced = self.split_merged(frame, &comps, &levels, threshold, &mut accepted);
+            // What is left of the large blobs: pieces for the cold start's hypotheses.
+            let min_cells = self.min_cells();
+            for (k, c) in comps.iter().enumerate() {
+                // An accepted blob may be two tires too (one over the other, still
+                // tire-shaped).
+                if c.area() < 2 * min_cells || replaced.contains(&k) {
+                    continue;
+                }
+                let why = tires::outline_reject(c, &self.grid, &cfg, true);
+                if matches!(why, Some("too small" | "smaller than a tire")) {
+                    continue;
+                }
+                if let Some(p) = tires::two_means(c, k as u32 + 1, &self.labels, w, s) {
+                    self.pieces.extend(p);
+                }
+            }
         }
         let mut blobs: Vec<TireBlob> = accepted.into_iter().map(|(_, b)| b).collect();
         blobs.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
         Ok((blobs, threshold))
     }
 
+    /// Least cells of a tire-sized piece on the grid.
+    fn min_cells(&self) -> u32 {
+        let side = (self.config.min_tire_size_px / self.grid.scale.max(1) as f64).ceil() as u32;
+        (side * side / 4).max(4)
+    }
+
+    /// True when the last frame's closed, binarized grid is dark at pixel `px` (false
+    /// outside the frame).
+    pub fn is_dark(&self, px: DVec2) -> bool {
+        let s = self.grid.scale.max(1) as f64;
+        let (x, y) = (px.x / s, px.y / s);
+        if !(x >= 0.0 && y >= 0.0) {
+            return false;
+        }
+        let (x, y) = (x as usize, y as usize);
+        x < self.grid.width && y < self.grid.height && self.mask[y * self.grid.width + x] != 0
+    }
+
+    /// Pseudo-tires from the last frame's blobs that hold two overlapping tires (empty
+    /// when four tires stood apart).
+    pub fn pieces(&self) -> &[TireBlob] {
+        &self.pieces
+    }
+
     /// Fewer than four tires stood apart: tries to split the largest blobs into touching
     /// tires (see [`tires::split`]); a split that yields two or more tire-sized pieces
-    /// replaces its blob.
+    /// replaces its blob. Returns the components replaced.
     fn split_merged(
         &mut self,
         frame: &Frame<'_>,
@@ -150,13 +222,11 @@ impl TireDetector {
         levels: &binary::Levels,
         threshold: u8,
         accepted: &mut Vec<(usize, TireBlob)>,
-    ) {
+    ) -> Vec<usize> {
         let cfg = self.config;
         let (w, h) = (self.grid.width, self.grid.height);
-        let min_cells = {
-            let side = (cfg.min_tire_size_px / self.grid.scale as f64).ceil() as u32;
-            (side * side / 4).max(4)
-        };
+        let min_cells = self.min_cells();
+        let mut replaced = Vec::new();
         let mut order: Vec<usize> = (0..comps.len())
             .filter(|&k| comps[k].area() >= 2 * min_cells && !comps[k].touches_border(w, h))
             .collect();
@@ -203,12 +273,25 @@ impl TireDetector {
                     found.push((usize::MAX, TireBlob { split: true, ..b }));
                 }
             }
-            next += pieces.len() as u32;
             if found.len() >= 2 {
                 accepted.retain(|(c, _)| *c != k);
                 accepted.extend(found);
+                replaced.push(k);
+            } else {
+                // Not split after all: the blob's cells get their own label back.
+                let c = &comps[k];
+                let range = next..next + pieces.len() as u32;
+                for y in c.y0()..=c.y1() {
+                    for l in &mut self.labels[y * w + c.x0()..=y * w + c.x1()] {
+                        if range.contains(l) {
+                            *l = k as u32 + 1;
+                        }
+                    }
+                }
             }
+            next += pieces.len() as u32;
         }
+        replaced
     }
 
     /// Finds the four tires and the keypoints A, B, C.

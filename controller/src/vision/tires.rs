@@ -156,6 +156,26 @@ impl Component {
         self.area
     }
 
+    /// Bounding box on the grid, inclusive.
+    pub(crate) fn x0(&self) -> usize {
+        self.x0
+    }
+
+    /// See [`Self::x0`].
+    pub(crate) fn x1(&self) -> usize {
+        self.x1
+    }
+
+    /// See [`Self::x0`].
+    pub(crate) fn y0(&self) -> usize {
+        self.y0
+    }
+
+    /// See [`Self::x0`].
+    pub(crate) fn y1(&self) -> usize {
+        self.y1
+    }
+
     /// True when the blob reaches the grid's border (a tire cut by the frame's edge).
     pub(crate) fn touches_border(&self, w: usize, h: usize) -> bool {
         self.x0 == 0 || self.y0 == 0 || self.x1 + 1 >= w || self.y1 + 1 >= h
@@ -631,6 +651,166 @@ pub(crate) fn label(
         (f2, f1)
     };
     Ok(([fr, fl, b, cc], [a, c(b), c(cc)], false))
+}
+
+/// Every labelling of `blobs` that roughly fits the gear, best first: up to `max`
+/// (indices front right, front left, B, C; keypoints A, B, C; front pair merged). The
+/// hypotheses of a cold start when [`label`] cannot decide (tires overlapping, pieces of
+/// a merged blob): each is then tried against the frame's outlines. Four-blob labellings
+/// with a misfit under 2 come first, then, for every blob that could be the front pair
+/// seen as one, the three-blob labellings.
+pub(crate) fn label_ranked(
+    blobs: &[TireBlob],
+    camera: &Camera,
+    gear: &GearGeometry,
+    max: usize,
+) -> Vec<([usize; 4], [DVec2; 3], bool)> {
+    let n = blobs.len().min(12);
+    if n < 3 {
+        return Vec::new();
+    }
+    let diameter = 2.0 * gear.tire_radius_mm;
+    let focal = 0.5 * (camera.fx_px + camera.fy_px);
+    let mut points = vec![DVec3::ZERO; n];
+    for (p, b) in points.iter_mut().zip(blobs) {
+        let depth = focal * diameter / b.size_px.x.max(1.0);
+        *p = camera.pixel_to_cam_ray(b.centroid_px).unwrap_or(DVec3::Z) * depth;
+    }
+    let [bc, ac, ab] = gear.side_lengths();
+    let spacing = gear.front_tire_spacing_mm;
+    let rel = |d: f64, want: f64| ((d - want) / want).powi(2);
+    let mut ranked: Vec<(f64, [usize; 4], bool)> = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            for c in b + 1..n {
+                let mut quads: Vec<[usize; 4]> = Vec::new();
+                for d in c + 1..n {
+                    quads.extend([
+                        [a, b, c, d],
+                        [a, c, b, d],
+                        [a, d, b, c],
+                        [b, c, a, d],
+                        [b, d, a, c],
+                        [c, d, a, b],
+                    ]);
+                }
+                // The front pair as one blob: each of the three as A.
+                quads.extend([[a, a, b, c], [b, b, a, c], [c, c, a, b]]);
+                for [f1, f2, r1, r2] in quads {
+                    let merged = f1 == f2;
+                    let mid = 0.5 * (points[f1] + points[f2]);
+                    let (m1, m2) = (mid.distance(points[r1]), mid.distance(points[r2]));
+                    let sides = rel(m1, ab).min(rel(m1, ac)) + rel(m2, ab).min(rel(m2, ac));
+                    let front = if merged {
+                        0.0
+                    } else {
+                        rel(points[f1].distance(points[f2]), spacing)
+                    };
+                    let score = front + rel(points[r1].distance(points[r2]), bc) + sides;
+                    if score < 2.0 {
+                        ranked.push((score, [f1, f2, r1, r2], merged));
+                    }
+                }
+            }
+        }
+    }
+    ranked.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let c = |i: usize| blobs[i].centroid_px;
+    ranked
+        .into_iter()
+        .filter_map(|(_, [f1, f2, r1, r2], merged)| {
+            let a = 0.5 * (c(f1) + c(f2));
+            let cross = (c(r1) - a).perp_dot(c(r2) - a);
+            if cross.abs() < 1e-9 {
+                return None;
+            }
+            let (b, cc) = if cross > 0.0 { (r1, r2) } else { (r2, r1) };
+            let side = |i: usize| (c(i) - a).perp_dot(c(b) - a);
+            let (fr, fl) = if side(f1) > side(f2) {
+                (f1, f2)
+            } else {
+                (f2, f1)
+            };
+            Some(([fr, fl, b, cc], [a, c(b), c(cc)], merged))
+        })
+        .take(max)
+        .collect()
+}
+
+/// Splits a blob that holds two overlapping tires into two pseudo-tires by 2-means on
+/// its cells (started at the ends of its long axis): rough centroids and sizes, good
+/// enough to start a hypothesis that the outline fit then settles. `None` for a blob too
+/// small to hold two tires.
+pub(crate) fn two_means(
+    c: &Component,
+    label: u32,
+    labels: &[u32],
+    w: usize,
+    scale: usize,
+) -> Option<[TireBlob; 2]> {
+    let mut cells: Vec<DVec2> = Vec::with_capacity(c.area as usize);
+    for y in c.y0..=c.y1 {
+        for x in c.x0..=c.x1 {
+            if labels[y * w + x] == label {
+                cells.push(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+            }
+        }
+    }
+    if cells.len() < 8 {
+        return None;
+    }
+    let a = c.area as f64;
+    let mean = DVec2::new(c.sx / a, c.sy / a);
+    let cxx = c.sxx / a - mean.x * mean.x;
+    let cyy = c.syy / a - mean.y * mean.y;
+    let cxy = c.sxy / a - mean.x * mean.y;
+    let angle = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
+    let axis = DVec2::new(angle.cos(), angle.sin());
+    let l1 = 0.5 * (cxx + cyy) + (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+    let mut centres = [mean - axis * l1.sqrt(), mean + axis * l1.sqrt()];
+    let mut stats = [(0.0, DVec2::ZERO, [0.0; 3]); 2];
+    for _ in 0..10 {
+        stats = [(0.0, DVec2::ZERO, [0.0; 3]); 2];
+        for &p in &cells {
+            let k = usize::from(p.distance_squared(centres[1]) < p.distance_squared(centres[0]));
+            let s = &mut stats[k];
+            s.0 += 1.0;
+            s.1 += p;
+            s.2[0] += p.x * p.x;
+            s.2[1] += p.y * p.y;
+            s.2[2] += p.x * p.y;
+        }
+        if stats.iter().any(|s| s.0 < 4.0) {
+            return None;
+        }
+        let next = [stats[0].1 / stats[0].0, stats[1].1 / stats[1].0];
+        let moved = next[0]
+            .distance(centres[0])
+            .max(next[1].distance(centres[1]));
+        centres = next;
+        if moved < 0.01 {
+            break;
+        }
+    }
+    let s = scale as f64;
+    let blob = |k: usize| {
+        let (m, sum, [sxx, syy, sxy]) = stats[k];
+        let (long, short, _) = moment_shape(m, sum.x, sum.y, sxx + m / 12.0, syy + m / 12.0, sxy);
+        TireBlob {
+            centroid_px: centres[k] * s,
+            area_px: m * s * s,
+            size_px: DVec2::new(long, short) * s,
+            bbox_px: [
+                (c.x0 * scale) as u32,
+                (c.y0 * scale) as u32,
+                ((c.x1 + 1) * scale) as u32,
+                ((c.y1 + 1) * scale) as u32,
+            ],
+            fill: 1.0,
+            split: true,
+        }
+    };
+    Some([blob(0), blob(1)])
 }
 
 /// Three blobs: the front pair seen as one (one tire behind the other, at a slant). The

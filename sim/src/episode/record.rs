@@ -85,6 +85,13 @@ pub struct FrameRecord {
     pub error: Option<String>,
     /// The keypoints A, B, C found, pixels.
     pub keypoints_px: Option<[[f64; 2]; 3]>,
+    /// How the pose was found: `tracked` (outline fit from the prediction), `blobs`
+    /// (the paper's chain, then the fit) or `hypotheses` (cold start, overlapping tires).
+    pub method: Option<controller::locate::Method>,
+    /// RMS of the outline fit, pixels.
+    pub rms_px: Option<f64>,
+    /// Standard deviations of the pose from the outline fit.
+    pub std: Option<controller::pose::fit::PoseStd>,
 }
 
 /// The prediction error at one measurement (Fig. 19): what the controller had predicted

@@ -356,6 +356,9 @@ fn fly(
                 located: report.pose.is_some(),
                 error: report.error,
                 keypoints_px: report.keypoints_px,
+                method: report.method,
+                rms_px: report.rms_px,
+                std: report.std,
             };
             if opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES {
                 kept.push((p.taken_s, p.img, rec.keypoints_px));
