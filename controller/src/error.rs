@@ -37,8 +37,9 @@ pub enum Error {
     #[error("degenerate triangle: {0}")]
     DegenerateTriangle(String),
     /// P3P's inputs were degenerate.
+    /// (Not a `source`: a printed error chain would say it twice.)
     #[error("P3P: {0}")]
-    P3p(#[from] P3pError),
+    P3p(P3pError),
     /// P3P found no real root with positive depths.
     #[error("P3P has no real solution for these keypoints")]
     NoRealRoot,
@@ -54,6 +55,12 @@ pub enum Error {
     /// The selection rule found several acceptable candidates.
     #[error("ambiguous P3P: {count} candidates satisfy the rule `{rule}`")]
     AmbiguousSolution { rule: &'static str, count: usize },
+}
+
+impl From<P3pError> for Error {
+    fn from(e: P3pError) -> Self {
+        Self::P3p(e)
+    }
 }
 
 impl Error {

@@ -160,6 +160,26 @@ pub fn encode_png(img: &RgbaImage) -> Result<Vec<u8>, image::ImageError> {
     Ok(out)
 }
 
+/// Writes `img` atomically as `format` (PNG, or JPEG at quality 95; RGB either way).
+pub fn write_image_atomic(
+    path: &Path,
+    img: &RgbaImage,
+    format: image::ImageFormat,
+) -> Result<(), DatasetError> {
+    let bytes = match format {
+        image::ImageFormat::Jpeg => {
+            let rgb = image::DynamicImage::ImageRgba8(img.clone()).into_rgb8();
+            let mut out = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95)
+                .encode_image(&rgb)
+                .map_err(|e| write_err(path, e))?;
+            out
+        }
+        _ => encode_png(img).map_err(|e| write_err(path, e))?,
+    };
+    write_atomic(path, &bytes).map_err(|e| write_err(path, e))
+}
+
 /// Writes `img` as a PNG atomically.
 pub fn write_png_atomic(path: &Path, img: &RgbaImage) -> Result<(), DatasetError> {
     let bytes = encode_png(img).map_err(|e| write_err(path, e))?;

@@ -29,13 +29,17 @@ impl Dist {
             Self::Uniform([lo, hi]) if !(lo.is_finite() && hi.is_finite()) => {
                 Err("uniform bounds must be finite".into())
             }
-            Self::Uniform([lo, hi]) if lo > hi => {
-                Err(format!("uniform min {lo} is above max {hi}"))
-            }
+            Self::Uniform([lo, hi]) if lo > hi => Err(format!(
+                "uniform min {} is above max {}",
+                crate::scene::num(lo),
+                crate::scene::num(hi)
+            )),
             Self::Normal { mean, sd } if !(mean.is_finite() && sd.is_finite()) => {
                 Err("normal mean and sd must be finite".into())
             }
-            Self::Normal { sd, .. } if sd < 0.0 => Err(format!("normal sd {sd} is negative")),
+            Self::Normal { sd, .. } if sd < 0.0 => {
+                Err(format!("normal sd {} is negative", crate::scene::num(sd)))
+            }
             _ => Ok(()),
         }
     }
@@ -108,7 +112,7 @@ impl Randomize {
                     field,
                     format!(
                         "can draw {} (below {min}): every draw must be ≥ {min}",
-                        d.range().0
+                        crate::scene::num(d.range().0)
                     ),
                 ));
             }

@@ -8,6 +8,7 @@ pub mod dataset;
 pub mod distributions;
 pub mod episode;
 pub mod frames;
+pub mod input;
 pub mod motion;
 pub mod output;
 pub mod plot;

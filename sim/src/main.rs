@@ -66,14 +66,14 @@ enum Command {
     },
     /// Render the scene's testbed at time t (the target flown along its motion by the
     /// physics, the chaser at its start) through the navigation camera, or a third-person
-    /// overview, to a PNG.
+    /// overview, to a PNG or JPEG.
     Render {
         /// The scene file.
         scene: PathBuf,
         /// Simulated time, s.
         #[arg(long, default_value_t = 0.0)]
         t: f64,
-        /// Output PNG.
+        /// Output image: PNG (`.png`) or JPEG (`.jpg`, `.jpeg`, quality 95), by its extension.
         #[arg(long, default_value = "frame.png")]
         out: PathBuf,
         /// Which view.
@@ -439,6 +439,8 @@ fn render(
 ) -> Result<()> {
     use sim::frames::{FrameSource, ViewKind, testbed_at};
     sim::output::check_file(out).map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
+    let format = sim::output::image_format_of(out)
+        .map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
     let mut scene = Scene::load(scene_path)?;
     sim::check::check(&scene).with_context(|| scene_path.display().to_string())?;
     if let Some(n) = samples {
@@ -459,7 +461,7 @@ fn render(
     let t0 = Instant::now();
     let img = source.frame(&tb, seed)?;
     let render_s = t0.elapsed().as_secs_f64();
-    sim::dataset::write_png_atomic(out, &img)?;
+    sim::dataset::write_image_atomic(out, &img, format)?;
     let info = source.renderer().adapter_info();
     eprintln!(
         "docksim: wrote {} ({}×{}, t = {t_s} s; physics {:.2} s, render {:.1} ms on {} ({:?}), {} samples)",
@@ -619,7 +621,11 @@ fn check(scene_path: &Path, json: bool) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&s)?);
         return Ok(());
     }
-    println!("{}: ok ({})", scene_path.display(), s.name);
+    println!(
+        "{}: ok ({})",
+        scene_path.display(),
+        sim::scene::printable(&s.name)
+    );
     println!(
         "  gear: circumradius {:.1} mm, R_T1 {:.1} mm",
         s.gear_circumradius_mm, s.gear_rear_offset_mm
@@ -646,14 +652,10 @@ fn check(scene_path: &Path, json: bool) -> Result<()> {
 fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {
     let scene = Scene::load(scene_path)?;
     let t0 = Instant::now();
-    let bytes = std::fs::read(image_path)
-        .with_context(|| format!("{}: cannot read the image", image_path.display()))?;
-    if bytes.is_empty() {
-        bail!("{}: the file is empty, not an image", image_path.display());
-    }
-    let img = image::load_from_memory(&bytes)
-        .with_context(|| format!("{}: not a PNG or JPEG image", image_path.display()))?
-        .into_rgba8();
+    // Bounded: a regular file of at most 64 MiB, its header's size checked against the
+    // camera before it is decoded (see `sim::input`).
+    let img = sim::input::read_frame(image_path, scene.camera.width_px, scene.camera.height_px)
+        .map_err(|why| anyhow::anyhow!("{}: {why}", image_path.display()))?;
     let decode_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut locator = Locator::new(scene.camera, scene.gear, scene.vision, scene.pose)
         .with_context(|| format!("{}: invalid scene", scene_path.display()))?;

@@ -308,6 +308,13 @@ pub struct TargetMotion {
     pub turbulence: Option<Turbulence>,
 }
 
+/// Most sinusoids on one axis of `target.motion`. The paper's motions use one or two per
+/// axis; `check` evaluates every sinusoid at every 5 ms of the episode (up to 720 001
+/// samples for an hour), so 64 on each of the six axes bound that at 2.8·10^8 sine
+/// evaluations, about a second, where 10^6 sinusoids took `check` 97 s. A broadband
+/// motion is the `turbulence` model's job (up to 256 spectral lines).
+pub const MAX_SINES_PER_AXIS: usize = 64;
+
 /// Frequencies above this are not the low-frequency motion the paper studies, and the
 /// platforms' 14 ms settling could not follow them.
 pub const MAX_FREQUENCY_HZ: f64 = 5.0;
@@ -318,7 +325,8 @@ fn check_sine(p: &str, f: f64, phase: f64) -> Result<(), SceneIssue> {
         return Err(SceneIssue::new(
             format!("{p}.frequency_hz"),
             format!(
-                "{f} Hz is above {MAX_FREQUENCY_HZ} Hz, beyond the testbed's low-frequency motion"
+                "{} Hz is above {MAX_FREQUENCY_HZ} Hz, beyond the testbed's low-frequency motion",
+                crate::scene::num(f)
             ),
         ));
     }
@@ -328,6 +336,24 @@ fn check_sine(p: &str, f: f64, phase: f64) -> Result<(), SceneIssue> {
 impl TargetMotion {
     /// Checks every sinusoid and the perturbation; errors name the field's path.
     pub fn validate(&self, prefix: &str) -> Result<(), SceneIssue> {
+        for (axis, n) in [
+            ("x", self.x.len()),
+            ("y", self.y.len()),
+            ("z", self.z.len()),
+            ("roll", self.roll.len()),
+            ("pitch", self.pitch.len()),
+            ("yaw", self.yaw.len()),
+        ] {
+            if n > MAX_SINES_PER_AXIS {
+                return Err(SceneIssue::new(
+                    format!("{prefix}.{axis}"),
+                    format!(
+                        "has {n} sinusoids, more than the {MAX_SINES_PER_AXIS} an axis may have \
+                         (for a broad spectrum use `turbulence`)"
+                    ),
+                ));
+            }
+        }
         for (axis, list) in [("x", &self.x), ("y", &self.y), ("z", &self.z)] {
             for (i, s) in list.iter().enumerate() {
                 let p = format!("{prefix}.{axis}[{i}]");

@@ -4,7 +4,8 @@
 use std::fs;
 use std::path::Path;
 
-fn kind(ft: &fs::FileType) -> &'static str {
+/// What a path of this type is, in words ("a FIFO", "a folder").
+pub(crate) fn kind(ft: &fs::FileType) -> &'static str {
     #[cfg(unix)]
     {
         use std::os::unix::fs::FileTypeExt;
@@ -55,5 +56,24 @@ fn check_is(path: &Path, folder: bool) -> Result<(), String> {
             "exists and is {}, not a regular file: refusing to replace it",
             kind(&m.file_type())
         )),
+    }
+}
+
+/// The image format `path`'s extension names: PNG for `.png`, JPEG for `.jpg` and
+/// `.jpeg` (any case); `Err(why)` for any other extension or none, so that a file never
+/// holds another format than its name says.
+pub fn image_format_of(path: &Path) -> Result<image::ImageFormat, String> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("png") => Ok(image::ImageFormat::Png),
+        Some("jpg" | "jpeg") => Ok(image::ImageFormat::Jpeg),
+        Some(other) => Err(format!(
+            "unknown image extension `.{}`: use .png or .jpg/.jpeg",
+            other.escape_default()
+        )),
+        None => Err("has no extension: use .png or .jpg/.jpeg".into()),
     }
 }

@@ -21,6 +21,15 @@ use crate::world::stewart::StewartGeometry;
 /// The format version this build reads.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// Smallest physics step, s (10 µs): the platforms' fastest dynamics, the 14 ms settling
+/// of a leg (paper II-B), take 1400 such steps, two orders of magnitude finer than the
+/// shipped 1 ms; a smaller step only multiplies the work (an hour's episode would be
+/// 3.6·10^8 steps) and lets `run` appear never to end.
+pub const MIN_DT_S: f64 = 1e-5;
+
+/// Largest physics step, s: above 5 ms the step cannot resolve the 14 ms settling.
+pub const MAX_DT_S: f64 = 0.005;
+
 /// A scene file's contents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -468,7 +477,10 @@ pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SceneIssue> {
     if v > 0.0 {
         Ok(())
     } else {
-        Err(SceneIssue::new(field, format!("must be positive, got {v}")))
+        Err(SceneIssue::new(
+            field,
+            format!("must be positive, got {}", num(v)),
+        ))
     }
 }
 
@@ -480,7 +492,7 @@ pub(crate) fn check_non_negative(field: &str, v: f64) -> Result<(), SceneIssue> 
     } else {
         Err(SceneIssue::new(
             field,
-            format!("must not be negative, got {v}"),
+            format!("must not be negative, got {}", num(v)),
         ))
     }
 }
@@ -496,12 +508,12 @@ fn check_vec(field: &str, v: &[f64; 3]) -> Result<(), SceneIssue> {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// The file could not be read.
-    #[error("{path}: cannot read the scene file: {reason}")]
+    #[error("{path}: {reason}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// Why (the I/O error's message; not a `source`, so that error chains do not
-        /// repeat it).
+        /// Why ("cannot read the scene file: " and the I/O error's message, or what the
+        /// file is instead; not a `source`, so that error chains do not repeat it).
         reason: String,
     },
     /// The JSON is malformed or a field is missing, unknown or of the wrong type.
@@ -515,29 +527,74 @@ pub enum SceneError {
         reason: String,
     },
     /// A value is out of range.
-    #[error("{path}: {source}")]
+    #[error("{path}: {issue}")]
     Invalid {
         /// The file.
         path: PathBuf,
-        /// The field and why.
-        source: SceneIssue,
+        /// The field and why (not a `source`: an error chain printed with its sources,
+        /// as `docksim` prints errors, would say it twice).
+        issue: SceneIssue,
     },
+}
+
+/// `v` for a message: plain when it reads well (`0.25`, `1250`), in scientific notation
+/// when it is huge or tiny (`1e308`, not 309 digits; `1e-9`, not `0.000000001`).
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// `text` safe for a terminal: control characters (escape sequences, newlines, NUL)
+/// escaped as `\u{1b}`, `\n`, ...; everything else as it is.
+pub fn printable(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 impl Scene {
     /// Reads and validates a scene file.
+    ///
+    /// The file must be a regular file of at most [`crate::input::MAX_SCENE_BYTES`] (a
+    /// device, a FIFO or a larger file is refused before it is read), UTF-8 text; a UTF-8
+    /// byte-order mark at its start is skipped.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+        let io = |reason: String| SceneError::Io {
             path: path.to_owned(),
-            reason: e.to_string(),
+            reason,
+        };
+        let bytes = crate::input::read_bounded(path, crate::input::MAX_SCENE_BYTES, "scene file")
+            .map_err(io)?;
+        if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
+            return Err(io(
+                "the scene file starts with a UTF-16 byte-order mark: save it as UTF-8".into(),
+            ));
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            io(format!(
+                "the scene file is not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ))
         })?;
         Self::parse(&text, path)
     }
 
-    /// Parses and validates scene JSON; `path` only labels errors.
+    /// Parses and validates scene JSON; `path` only labels errors. A UTF-8 byte-order mark
+    /// at the start is skipped; anything but whitespace after the JSON document is refused.
     pub fn parse(text: &str, path: &Path) -> Result<Self, SceneError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let de = &mut serde_json::Deserializer::from_str(text);
-        let scene: Scene = serde_path_to_error::deserialize(de).map_err(|e| {
+        let scene: Scene = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
             let field = e.path().to_string();
             SceneError::Parse {
                 path: path.to_owned(),
@@ -545,11 +602,74 @@ impl Scene {
                 reason: e.into_inner().to_string(),
             }
         })?;
-        scene.validate().map_err(|source| SceneError::Invalid {
+        // `serde_path_to_error::deserialize` reads one value and stops: the rest of the
+        // text is checked here (serde_json's `from_str` does the same).
+        de.end().map_err(|e| SceneError::Parse {
             path: path.to_owned(),
-            source,
+            field: ".".into(),
+            reason: format!("text after the end of the JSON document: {e}"),
+        })?;
+        scene.validate().map_err(|issue| SceneError::Invalid {
+            path: path.to_owned(),
+            issue,
         })?;
         Ok(scene)
+    }
+
+    /// Each randomized value that maps onto a field of the scene, at both ends of its
+    /// range ([`crate::distributions::Dist::range`]: ±4 sd for a normal), applied as
+    /// `batch` applies a draw and the result validated: a range that can leave the scene's
+    /// own limits (a `pixel_sigma` above 255, an amplitude scale that makes an attitude
+    /// pass 45° or an amplitude infinite, a frequency above 5 Hz, a principal point off the
+    /// image) is an error naming the `randomize` field, not a batch of refused runs.
+    fn validate_draw_extremes(
+        &self,
+        r: &crate::distributions::Randomize,
+    ) -> Result<(), SceneIssue> {
+        type Apply = fn(&mut Scene, f64);
+        let cases: [(&str, Option<crate::distributions::Dist>, Apply); 6] = [
+            ("amplitude_scale", r.amplitude_scale, |s, v| {
+                scale_motion_of(s, v, 1.0)
+            }),
+            ("frequency_scale", r.frequency_scale, |s, v| {
+                scale_motion_of(s, 1.0, v)
+            }),
+            ("pixel_sigma", r.pixel_sigma, |s, v| s.noise.pixel_sigma = v),
+            ("solve_latency_s", r.solve_latency_s, |s, v| {
+                if let Some(c) = s.controller.as_mut() {
+                    c.solve_latency_s = v;
+                }
+            }),
+            ("focal_error_pct", r.focal_error_pct, |s, v| {
+                s.camera.fx_px *= 1.0 + v / 100.0;
+                s.camera.fy_px *= 1.0 + v / 100.0;
+            }),
+            ("principal_error_px", r.principal_error_px, |s, v| {
+                s.camera.cx_px += v;
+                s.camera.cy_px += v;
+            }),
+        ];
+        for (name, dist, apply) in cases {
+            let Some(d) = dist else { continue };
+            let (lo, hi) = d.range();
+            for v in [lo, hi] {
+                let mut s = self.clone();
+                s.randomize = None;
+                apply(&mut s, v);
+                if let Err(issue) = s.validate() {
+                    return Err(SceneIssue::new(
+                        format!("randomize.{name}"),
+                        format!(
+                            "can draw {}, which makes `{}` invalid ({}): keep the range within the scene's limits",
+                            num(v),
+                            issue.field,
+                            issue.reason
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Checks every section (values and ranges; `docksim check` adds the geometry).
@@ -635,10 +755,25 @@ impl Scene {
         }
         if let Some(p) = &self.physics {
             check_positive("physics.dt_s", p.dt_s)?;
-            if p.dt_s > 0.005 {
+            if p.dt_s < MIN_DT_S {
                 return Err(SceneIssue::new(
                     "physics.dt_s",
-                    "above 5 ms the step cannot resolve the platforms' 14 ms settling",
+                    format!(
+                        "{} s is below {} s: 1400 steps already resolve the platforms' 14 ms settling, \
+                         and an episode of `episode.duration_s` would take duration / dt steps",
+                        num(p.dt_s),
+                        num(MIN_DT_S)
+                    ),
+                ));
+            }
+            if p.dt_s > MAX_DT_S {
+                return Err(SceneIssue::new(
+                    "physics.dt_s",
+                    format!(
+                        "{} s is above {} s: the step cannot resolve the platforms' 14 ms settling",
+                        num(p.dt_s),
+                        num(MAX_DT_S)
+                    ),
                 ));
             }
             if !(1..=64).contains(&p.substeps) {
@@ -665,6 +800,7 @@ impl Scene {
         if let Some(r) = &self.randomize {
             r.validate("randomize")
                 .map_err(|(field, reason)| SceneIssue::new(field, reason))?;
+            self.validate_draw_extremes(r)?;
             if let (Some(d), Some(c)) = (r.solve_latency_s, &self.controller)
                 && d.range().1 > c.pose_period_s + 1e-12
             {
@@ -683,6 +819,30 @@ impl Scene {
             return Err(SceneIssue::new("render.samples", "must be within 1..=16"));
         }
         Ok(())
+    }
+}
+
+/// Every target sinusoid's amplitude scaled by `amp` and frequency by `freq`, the
+/// turbulence with them, as `batch` applies `randomize.amplitude_scale` and
+/// `frequency_scale`.
+fn scale_motion_of(s: &mut Scene, amp: f64, freq: f64) {
+    if let Some(t) = s.target.as_mut() {
+        let m = &mut t.motion;
+        for axis in [&mut m.x, &mut m.y, &mut m.z] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_mm *= amp;
+                sine.frequency_hz *= freq;
+            }
+        }
+        for axis in [&mut m.roll, &mut m.pitch, &mut m.yaw] {
+            for sine in axis.iter_mut() {
+                sine.amplitude_deg *= amp;
+                sine.frequency_hz *= freq;
+            }
+        }
+        if let Some(tb) = m.turbulence.as_mut() {
+            *tb = tb.scaled(amp, freq);
+        }
     }
 }
 

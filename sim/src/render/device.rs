@@ -249,9 +249,9 @@ impl Renderer {
                 ..Default::default()
             })
             .await
-            .map_err(|source| RenderError::Device {
+            .map_err(|error| RenderError::Device {
                 adapter: info.name.clone(),
-                source,
+                error,
             })?;
 
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {

@@ -29,12 +29,12 @@ pub enum RenderError {
         found: String,
     },
     /// The adapter would not give a device.
-    #[error("the adapter {adapter} refused a device: {source}")]
+    #[error("the adapter {adapter} refused a device: {error}")]
     Device {
         /// The adapter's name.
         adapter: String,
-        /// wgpu's error.
-        source: wgpu::RequestDeviceError,
+        /// wgpu's error (not a `source`: a printed error chain would say it twice).
+        error: wgpu::RequestDeviceError,
     },
     /// A target size the adapter cannot hold.
     #[error("a {width}×{height} target is not possible here: {reason}")]

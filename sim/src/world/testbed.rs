@@ -153,12 +153,12 @@ pub enum TestbedError {
         reason: String,
     },
     /// A platform could not be built or commanded.
-    #[error("{platform} platform: {source}")]
+    #[error("{platform} platform: {error}")]
     Platform {
         /// `target` or `chaser`.
         platform: &'static str,
-        /// Why.
-        source: StewartError,
+        /// Why (not a `source`: a printed error chain would say it twice).
+        error: StewartError,
     },
 }
 
@@ -288,9 +288,9 @@ impl Testbed {
             &mut world.colliders,
             &mut world.impulse_joints,
         )
-        .map_err(|source| TestbedError::Platform {
+        .map_err(|error| TestbedError::Platform {
             platform: "target",
-            source,
+            error,
         })?;
         let chaser_pose = match chaser {
             Some((o3, r)) if o3.is_finite() && r.is_finite() => {
@@ -320,9 +320,9 @@ impl Testbed {
             &mut world.colliders,
             &mut world.impulse_joints,
         )
-        .map_err(|source| TestbedError::Platform {
+        .map_err(|error| TestbedError::Platform {
             platform: "chaser",
-            source,
+            error,
         })?;
 
         let events = ActiveEvents::COLLISION_EVENTS | ActiveEvents::CONTACT_FORCE_EVENTS;
@@ -590,9 +590,9 @@ impl Testbed {
         let pose = target_platform_pose(&self.target_cfg, gear_pose);
         self.target
             .set_pose_target(&mut self.world.impulse_joints, &pose, None)
-            .map_err(|source| TestbedError::Platform {
+            .map_err(|error| TestbedError::Platform {
                 platform: "target",
-                source,
+                error,
             })
     }
 
@@ -623,9 +623,9 @@ impl Testbed {
         let pose = target_platform_pose(&self.target_cfg, gear_pose);
         self.target
             .set_pose_target(&mut self.world.impulse_joints, &pose, Some(velocity))
-            .map_err(|source| TestbedError::Platform {
+            .map_err(|error| TestbedError::Platform {
                 platform: "target",
-                source,
+                error,
             })
     }
 
@@ -650,9 +650,9 @@ impl Testbed {
         let pose = chaser_platform_pose(&self.chaser_cfg, o3_nav_mm, rotation_nav);
         self.chaser
             .set_pose_target(&mut self.world.impulse_joints, &pose, leg_velocity_mm_s)
-            .map_err(|source| TestbedError::Platform {
+            .map_err(|error| TestbedError::Platform {
                 platform: "chaser",
-                source,
+                error,
             })
     }
 

@@ -1,0 +1,126 @@
+//! Bounded reads of input files: a reader never follows a device, a FIFO or a socket
+//! (`/dev/zero`, `/dev/stdin`), never reads more than a stated cap, and never decodes an
+//! image before its header says it has the size the scene's camera expects.
+//!
+//! Peak memory of a read is therefore bounded by the cap (plus, for an image, one decoded
+//! frame of the camera's size): [`MAX_SCENE_BYTES`] for a scene, [`MAX_MANIFEST_BYTES`] for
+//! a batch, merge or dataset manifest, [`MAX_IMAGE_BYTES`] for a frame's file and
+//! `width × height × 4` bytes of camera pixels for its decode (5.2 MB for 1280×1024).
+
+use std::fs;
+use std::io::Read;
+use std::path::Path;
+
+use image::RgbaImage;
+
+/// Largest scene file read, bytes (4 MiB: the shipped scenes are under 10 KB, and even a
+/// scene with every motion at its 64 sinusoids per axis stays under 100 KB).
+pub const MAX_SCENE_BYTES: u64 = 4 << 20;
+
+/// Largest manifest or record (`batch.json`, `merge.json`, `dataset.json`) read, bytes.
+pub const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+
+/// Largest image file read by `locate`, bytes (64 MiB: an uncompressed 16-bit RGBA PNG of
+/// the largest 16384-pixel-wide camera row by 1024 rows is 128 MiB, any real frame of the
+/// shipped 1280×1024 camera is under 4 MiB).
+pub const MAX_IMAGE_BYTES: u64 = 64 << 20;
+
+/// What `path` is, when it is not a regular file (`None` when it is one).
+fn not_regular(m: &fs::Metadata) -> Option<&'static str> {
+    (!m.is_file()).then(|| crate::output::kind(&m.file_type()))
+}
+
+/// Human size of a byte cap (`4 MiB`).
+fn size(bytes: u64) -> String {
+    if bytes >= 1 << 20 {
+        format!("{} MiB", bytes >> 20)
+    } else {
+        format!("{} KiB", bytes >> 10)
+    }
+}
+
+/// The bytes of `path`, at most `max` of them; `Err(why)` (without the path) when it is
+/// not a regular file, cannot be read, or holds more than `max` bytes. `what` names the
+/// file's role in the messages ("scene file").
+pub fn read_bounded(path: &Path, max: u64, what: &str) -> Result<Vec<u8>, String> {
+    // Before opening: opening a FIFO for reading would block until a writer comes.
+    let m = fs::metadata(path).map_err(|e| format!("cannot read the {what}: {e}"))?;
+    if let Some(kind) = not_regular(&m) {
+        return Err(format!(
+            "is {kind}, not a regular file: refusing to read it as the {what}"
+        ));
+    }
+    let f = fs::File::open(path).map_err(|e| format!("cannot read the {what}: {e}"))?;
+    // Again on the open file: the path may have been replaced in between.
+    let m = f
+        .metadata()
+        .map_err(|e| format!("cannot read the {what}: {e}"))?;
+    if let Some(kind) = not_regular(&m) {
+        return Err(format!(
+            "is {kind}, not a regular file: refusing to read it as the {what}"
+        ));
+    }
+    if m.len() > max {
+        return Err(format!(
+            "is {} bytes, larger than the {} a {what} may be",
+            m.len(),
+            size(max)
+        ));
+    }
+    let mut buf = Vec::with_capacity(usize::try_from(m.len()).unwrap_or(0));
+    f.take(max + 1)
+        .read_to_end(&mut buf)
+        .map_err(|e| format!("cannot read the {what}: {e}"))?;
+    if buf.len() as u64 > max {
+        return Err(format!(
+            "grew past the {} a {what} may be while it was read",
+            size(max)
+        ));
+    }
+    Ok(buf)
+}
+
+/// A camera frame (PNG or JPEG) of exactly `width × height` pixels, as RGBA: the file is
+/// read with [`read_bounded`] ([`MAX_IMAGE_BYTES`]), its header checked against the size
+/// before anything is decoded, and the decode held to that size by the image crate's
+/// limits. `Err(why)` without the path.
+pub fn read_frame(path: &Path, width: u32, height: u32) -> Result<RgbaImage, String> {
+    let bytes = read_bounded(path, MAX_IMAGE_BYTES, "image")?;
+    if bytes.is_empty() {
+        return Err("the file is empty, not an image".into());
+    }
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| format!("not a PNG or JPEG image: {e}"))
+    };
+    let r = reader()?;
+    match r.format() {
+        Some(image::ImageFormat::Png | image::ImageFormat::Jpeg) => {}
+        Some(f) => {
+            return Err(format!(
+                "not a PNG or JPEG image (the file holds {f:?}, which locate does not read)"
+            ));
+        }
+        None => return Err("not a PNG or JPEG image: unknown format".into()),
+    }
+    let (w, h) = r
+        .into_dimensions()
+        .map_err(|e| format!("not a PNG or JPEG image: its header is unreadable: {e}"))?;
+    if (w, h) != (width, height) {
+        return Err(format!(
+            "the frame is {w}×{h} but the camera is {width}×{height} (refused from its header, before decoding)"
+        ));
+    }
+    let mut r = reader()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(width);
+    limits.max_image_height = Some(height);
+    // The decoded frame at up to 16 bits × 4 channels, and its RGBA copy.
+    limits.max_alloc = Some(u64::from(width) * u64::from(height) * 8 + (1 << 20));
+    r.limits(limits);
+    let img = r
+        .decode()
+        .map_err(|e| format!("not a PNG or JPEG image: {e}"))?;
+    Ok(img.into_rgba8())
+}
