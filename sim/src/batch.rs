@@ -465,7 +465,9 @@ fn lock_folder(dir: &Path) -> Result<fs::File, BatchError> {
 
 /// Reads and parses a `batch.json`.
 fn read_manifest(path: &Path) -> Result<Manifest, BatchError> {
-    let bytes = fs::read(path).map_err(|e| io_err(path, format!("cannot read it: {e}")))?;
+    let bytes =
+        crate::input::read_bounded(path, crate::input::MAX_MANIFEST_BYTES, "batch manifest")
+            .map_err(|why| io_err(path, why))?;
     let text = String::from_utf8(bytes).map_err(|_| io_err(path, "not UTF-8 text"))?;
     serde_json::from_str(&text).map_err(|e| io_err(path, format!("not a batch manifest: {e}")))
 }
@@ -706,33 +708,56 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
         .num_threads(jobs)
         .build()
         .map_err(|e| BatchError::Option(format!("--jobs {jobs}: {e}")))?;
-    let write_error: Mutex<Option<BatchError>> = Mutex::new(None);
+    // The first write error stops the batch: no run starts after it (those running on
+    // other jobs finish, and their lines are not written), and it is the error returned.
+    let first_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
+    let stopped = std::sync::atomic::AtomicBool::new(false);
     let ran = AtomicUsize::new(0);
-    pool.install(|| {
-        todo.par_bridge().for_each_init(
+    let recorded = AtomicUsize::new(0);
+    let _ = pool.install(|| {
+        todo.par_bridge().try_for_each_init(
             || None::<FrameSource>,
             |source, k| {
+                if stopped.load(Ordering::SeqCst) {
+                    return Err(());
+                }
                 let line = run_one(scene, opts.seed, k, opts.prediction, source);
                 ran.fetch_add(1, Ordering::Relaxed);
                 // The whole line, newline included, in one write.
                 let mut text = serde_json::to_string(&line).unwrap_or_default();
                 text.push('\n');
-                if let Ok(mut f) = file.lock() {
-                    let r = f.write_all(text.as_bytes()).and_then(|()| f.flush());
-                    if let Err(e) = r
-                        && let Ok(mut w) = write_error.lock()
-                    {
-                        *w = Some(io_err(&rpath, e));
-                    }
+                let Ok(mut f) = file.lock() else {
+                    return Err(());
+                };
+                if stopped.load(Ordering::SeqCst) {
+                    return Err(());
                 }
+                if let Err(e) = f.write_all(text.as_bytes()).and_then(|()| f.flush()) {
+                    stopped.store(true, Ordering::SeqCst);
+                    if let Ok(mut w) = first_error.lock() {
+                        w.get_or_insert(e);
+                    }
+                    return Err(());
+                }
+                recorded.fetch_add(1, Ordering::Relaxed);
                 bar.set_message(line.outcome.clone());
                 bar.inc(1);
+                Ok(())
             },
-        );
+        )
     });
     bar.finish_and_clear();
-    if let Some(e) = write_error.into_inner().ok().flatten() {
-        return Err(e);
+    if let Some(e) = first_error.into_inner().ok().flatten() {
+        let (ran, recorded) = (ran.into_inner(), recorded.into_inner());
+        return Err(io_err(
+            &rpath,
+            format!(
+                "{e}: the batch stopped at this first write error, after {ran} runs this time \
+                 ({recorded} recorded; the {} not recorded and every run not started are run \
+                 when the batch is resumed into the same folder)",
+                ran - recorded
+            ),
+        ));
     }
     let runs = read_runs(&rpath, &manifest)?;
     Ok((
@@ -845,6 +870,28 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
     merge_with(dirs, out, false)
 }
 
+/// `p` made absolute with its links resolved, though it may not exist yet: the longest
+/// existing ancestor canonicalized, the rest appended (`None` when that fails, or the
+/// rest holds `..`).
+fn resolved(p: &Path) -> Option<PathBuf> {
+    let abs = if p.is_absolute() {
+        p.to_owned()
+    } else {
+        std::env::current_dir().ok()?.join(p)
+    };
+    let mut existing = abs.as_path();
+    let mut rest = Vec::new();
+    loop {
+        if let Ok(c) = fs::canonicalize(existing) {
+            let mut out = c;
+            out.extend(rest.iter().rev());
+            return Some(out);
+        }
+        rest.push(existing.file_name()?);
+        existing = existing.parent()?;
+    }
+}
+
 /// Why `out` cannot take this merge (of the batch `m`), if it cannot: it must be new,
 /// empty, or the output of a merge of the same batch (its [`MERGE_RECORD`] says so).
 fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
@@ -858,10 +905,11 @@ fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
         return None;
     }
     let record = out.join(MERGE_RECORD);
-    let previous = fs::read(&record)
-        .ok()
-        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
-        .and_then(|v| serde_json::from_value::<Manifest>(v.get("merge_of")?.clone()).ok());
+    let previous =
+        crate::input::read_bounded(&record, crate::input::MAX_MANIFEST_BYTES, "merge record")
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+            .and_then(|v| serde_json::from_value::<Manifest>(v.get("merge_of")?.clone()).ok());
     match previous {
         Some(p) if p == *m => None,
         Some(p) => Some(format!(
@@ -889,17 +937,25 @@ fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
 /// (the summary's `runs` and `runs_planned` say how many of how many).
 pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, BatchError> {
     crate::output::check_dir(out).map_err(|why| io_err(out, why))?;
-    if let Ok(out_c) = fs::canonicalize(out) {
+    if let Some(out_c) = resolved(out) {
         for d in dirs {
-            if fs::canonicalize(d).is_ok_and(|c| c == out_c) {
-                return Err(io_err(
-                    out,
-                    format!(
-                        "is one of the merge's inputs ({}): merging into an input would rewrite its shard; merge into a new or empty folder",
-                        d.display()
-                    ),
-                ));
-            }
+            let Ok(c) = fs::canonicalize(d) else { continue };
+            let why = if c == out_c {
+                "is one of the merge's inputs"
+            } else if out_c.starts_with(&c) {
+                "is inside one of the merge's inputs"
+            } else if c.starts_with(&out_c) {
+                "holds one of the merge's inputs"
+            } else {
+                continue;
+            };
+            return Err(io_err(
+                out,
+                format!(
+                    "{why} ({}): merging there would write into a shard's folder; merge into a new or empty folder beside them",
+                    d.display()
+                ),
+            ));
         }
     }
     let mut manifest: Option<Manifest> = None;

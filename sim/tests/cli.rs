@@ -959,3 +959,135 @@ fn messages_are_said_once_compact_and_escaped() {
         assert!(!out.exists(), "{name} not written");
     }
 }
+
+/// The merge's output inside one of its inputs is refused, the input intact.
+#[test]
+fn merge_refuses_an_output_inside_an_input() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let (s0, s1) = (d.join("s0"), d.join("s1"));
+    fake_batch(&s0, 5, 4, (0, 2), &[0, 2], 5);
+    fake_batch(&s1, 5, 4, (1, 2), &[1, 3], 5);
+    for out in [s0.join("sub"), s0.join("sub/deeper"), s1.join("x")] {
+        fails_with(
+            &["merge", &s(&s0), &s(&s1), "--out", &s(&out)],
+            "is inside one of the merge's inputs",
+        );
+        assert!(!out.exists(), "{} not created", out.display());
+    }
+    // Through a relative path with `.` and a link to the input.
+    let link = d.join("link");
+    std::os::unix::fs::symlink(&s0, &link).expect("symlink");
+    fails_with(
+        &["merge", &s(&s0), &s(&s1), "--out", &s(&link.join("./m"))],
+        "is inside one of the merge's inputs",
+    );
+    // A folder holding an input.
+    fails_with(
+        &["merge", &s(&s0), &s(&s1), "--out", &s(d)],
+        "holds one of the merge's inputs",
+    );
+    let names: Vec<_> = std::fs::read_dir(&s0)
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "s0 holds only its batch: {names:?}");
+    let o = docksim(&["merge", &s(&s0), &s(&s1), "--out", &s(&d.join("m"))]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The z-motion scene cut to a 0.3 s episode: a run takes a fraction of a second.
+fn short_scene(dir: &Path) -> String {
+    edited(dir, "short.json", |v| {
+        v["episode"]["duration_s"] = 0.3.into()
+    })
+}
+
+/// `docksim ARGS` with files limited to `blocks` × 512 bytes (RLIMIT_FSIZE through dash's
+/// `ulimit -f`) and SIGXFSZ ignored, so that a write past the limit fails with EFBIG as on
+/// a full disk (and the process is not killed).
+fn docksim_fsize_limited(blocks: u32, args: &[&str]) -> Output {
+    Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "trap '' XFSZ && ulimit -f {blocks} && exec \"$0\" \"$@\""
+        ))
+        .arg(env!("CARGO_BIN_EXE_docksim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("runs")
+}
+
+fn partial_files(dir: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d)
+            .expect("ls")
+            .map(|e| e.expect("entry"))
+        {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.to_string_lossy().ends_with(".partial") {
+                found.push(p);
+            }
+        }
+    }
+    found
+}
+
+/// Defect 11: a batch stops at its first write error, with that error, and resumes.
+#[test]
+fn batch_stops_at_the_first_write_error_and_resumes() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let scene = short_scene(dir.path());
+    let out = dir.path().join("b");
+    let args = [
+        "batch",
+        &scene,
+        "--runs",
+        "40",
+        "--seed",
+        "3",
+        "--out",
+        &s(&out),
+    ];
+    // 6 blocks: the manifest and three or so run lines fit.
+    let o = docksim_fsize_limited(6, &args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a full disk fails the batch");
+    assert!(
+        err.contains("runs.jsonl: File too large")
+            && err.contains("the batch stopped at this first write error"),
+        "{err}"
+    );
+    // It stopped: the runs it simulated are those that fit and the one that did not.
+    let ran: usize = err
+        .split("after ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("a run count in {err:?}"));
+    let lines = std::fs::read_to_string(out.join("runs.jsonl"))
+        .expect("runs")
+        .lines()
+        .filter(|l| serde_json::from_str::<sim::batch::RunLine>(l).is_ok())
+        .count();
+    assert!(
+        lines >= 1 && ran == lines + 1,
+        "ran {ran}, {lines} whole lines"
+    );
+    assert!(
+        !out.join("summary.json").exists(),
+        "no summary after the error"
+    );
+    assert!(partial_files(&out).is_empty(), "{:?}", partial_files(&out));
+    // The disk freed: the same command finishes the batch, every run once.
+    let o = docksim(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&out.join("summary.json"))).expect("JSON");
+    assert_eq!(v["runs"], 40);
+}
