@@ -17,7 +17,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::{self, OpenOptions};
-use std::io::{BufRead, Read, Write};
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -412,8 +412,8 @@ pub const MAX_RUNS: u64 = 10_000_000;
 /// Most parallel jobs per available core (`--jobs` is capped at this many times the cores).
 pub const JOBS_PER_CORE: usize = 4;
 
-/// The lock file of a batch or merge folder: one writer per folder.
-pub const LOCK_FILE: &str = ".docksim.lock";
+/// The lock file of a batch, merge or dataset folder: one writer per folder.
+pub use crate::output::LOCK_FILE;
 
 /// The record a merge leaves in its output folder (`merge.json`): which batch it merged.
 pub const MERGE_RECORD: &str = "merge.json";
@@ -423,44 +423,9 @@ pub fn max_jobs() -> usize {
     JOBS_PER_CORE * std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
 }
 
-/// Holds `dir`'s advisory lock (the file [`LOCK_FILE`], holding the holder's PID) until
-/// dropped; refused when another process holds it.
+/// Holds `dir`'s advisory lock until dropped (see [`crate::output::lock_folder`]).
 fn lock_folder(dir: &Path) -> Result<fs::File, BatchError> {
-    let path = dir.join(LOCK_FILE);
-    crate::output::check_file(&path).map_err(|why| io_err(&path, why))?;
-    let mut f = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(|e| io_err(&path, format!("cannot open the lock file: {e}")))?;
-    match f.try_lock() {
-        Ok(()) => {}
-        Err(fs::TryLockError::WouldBlock) => {
-            let mut pid = String::new();
-            let _ = f.read_to_string(&mut pid);
-            let pid = pid.trim();
-            let by = if pid.is_empty() || pid.len() > 20 {
-                "another docksim".to_owned()
-            } else {
-                format!("another docksim (PID {pid})")
-            };
-            return Err(io_err(
-                dir,
-                format!(
-                    "folder in use by {by}: one batch or merge per folder at a time (lock {}); wait for it or use another --out",
-                    path.display()
-                ),
-            ));
-        }
-        Err(fs::TryLockError::Error(e)) => {
-            return Err(io_err(&path, format!("cannot lock the folder: {e}")));
-        }
-    }
-    let _ = f.set_len(0);
-    let _ = f.write_all(format!("{}\n", std::process::id()).as_bytes());
-    Ok(f)
+    crate::output::lock_folder(dir).map_err(|(path, why)| io_err(&path, why))
 }
 
 /// Reads and parses a `batch.json`.

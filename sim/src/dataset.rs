@@ -5,6 +5,8 @@
 //!
 //! ```text
 //! DIR/README.md
+//! DIR/dataset.json                 the manifest: scene (name, hash), seed, frames, options
+//! DIR/labels.jsonl                 one line per complete frame: its BOP and COCO entries
 //! DIR/coco_keypoints.json          COCO keypoints: A, B, C, then the four tire centres
 //! DIR/models/obj_000001.ply        the gear's four tires, gear frame O2, mm
 //! DIR/models/models_info.json
@@ -16,13 +18,23 @@
 //!
 //! Frame k's randomness comes from ChaCha8 seeded with the master seed, stream k: the same
 //! seed gives identical files, and any frame can be regenerated alone. Every file is
-//! written to a temporary name and renamed, so a run that stops halfway leaves only whole
-//! frames, and the label files list exactly the frames that were written.
+//! written to a temporary name and renamed (a failed write removes its temporary file).
+//!
+//! **Interrupted and resumed.** A frame's line is appended to `labels.jsonl`, in one
+//! write, once its PNG is in place: an interrupted dataset's `labels.jsonl` lists exactly
+//! its complete frames, each with every label the final files give it. Running the same
+//! command (same scene, seed, frames and options: `dataset.json`) into the same folder
+//! resumes it, making only the missing frames; the BOP and COCO files are written, from
+//! the lines, once every frame is complete, identical to those of an uninterrupted run.
+//! Any other non-empty folder (another dataset's, one without `dataset.json`) is refused,
+//! one process writes a folder at a time (`.docksim.lock`), and the first write error
+//! stops the run.
 
 use std::collections::BTreeMap;
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -78,11 +90,13 @@ pub struct DatasetOptions {
 /// What a run produced.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct DatasetSummary {
-    /// Frames written.
+    /// Frames in the dataset.
     pub frames: u32,
+    /// Frames already complete in the folder (a resumed dataset), not made again.
+    pub resumed: u32,
     /// Wall time, s.
     pub wall_s: f64,
-    /// Frames per second, PNG writes included.
+    /// Frames made per second this run, PNG writes included.
     pub frames_per_s: f64,
     /// Median time to place, render (colour and two label passes) and label one frame, ms.
     pub median_frame_ms: f64,
@@ -113,6 +127,18 @@ pub enum DatasetError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The run stopped at its first write error.
+    #[error(
+        "{error}: stopped at this first write error after {rendered} frames rendered this run ({written} written with their labels; run the same command again to resume)"
+    )]
+    Stopped {
+        /// The first error.
+        error: Box<DatasetError>,
+        /// Frames rendered this run.
+        rendered: u32,
+        /// Frames written (PNG and label line) this run.
+        written: u32,
+    },
     /// A frame could not be written (the frames before it are complete and labelled).
     #[error("writing {path}: {reason}")]
     Write {
@@ -389,7 +415,156 @@ fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
 /// Most frames in one dataset (`--frames`).
 pub const MAX_FRAMES: u32 = 1_000_000;
 
-/// Generates the dataset; see the module doc.
+/// The dataset's manifest, `DIR/dataset.json`: which dataset the folder holds. A run
+/// resumes a folder whose manifest equals its own and refuses any other.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetManifest {
+    /// Scene name.
+    pub scene: String,
+    /// [`crate::batch::scene_hash`] of the scene.
+    pub scene_hash: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Frames of the whole dataset.
+    pub frames: u32,
+    /// `--randomize-lighting`.
+    pub randomize_lighting: bool,
+    /// `--randomize-noise`.
+    pub randomize_noise: bool,
+    /// `--occluded-fraction`.
+    pub occluded_fraction: f64,
+}
+
+/// The manifest's file name.
+pub const MANIFEST: &str = "dataset.json";
+
+/// The per-frame label lines, `DIR/labels.jsonl`: one JSON object per complete frame,
+/// appended in one write once the frame's PNG is in place.
+pub const LABEL_LINES: &str = "labels.jsonl";
+
+/// Longest label line read back, bytes (a line is about 1.5 KB).
+const MAX_LABEL_LINE_BYTES: u64 = 16 << 10;
+
+/// Whether `out` can take the dataset `m`: `Ok(false)` for a new (or empty) folder,
+/// `Ok(true)` for this same dataset to resume, `Err(why)` for anything else.
+fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, String> {
+    let Ok(entries) = fs::read_dir(out) else {
+        return Ok(false);
+    };
+    let mut names: Vec<String> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != crate::output::LOCK_FILE)
+        .collect();
+    if names.is_empty() {
+        return Ok(false);
+    }
+    let mpath = out.join(MANIFEST);
+    if fs::symlink_metadata(&mpath).is_err() {
+        names.sort();
+        let shown = names.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
+        let what = if names
+            .iter()
+            .any(|n| n == "coco_keypoints.json" || n == "000000")
+        {
+            "holds a dataset without a dataset.json (written before datasets had one, or by another tool)"
+        } else {
+            "is not empty and holds no dataset.json"
+        };
+        return Err(format!(
+            "{what} ({}{}): refusing to mix a dataset into it; use a new or empty folder",
+            crate::scene::printable(&shown),
+            if names.len() > 4 { ", ..." } else { "" }
+        ));
+    }
+    let bytes =
+        crate::input::read_bounded(&mpath, crate::input::MAX_MANIFEST_BYTES, "dataset manifest")
+            .map_err(|why| format!("{}: {why}", mpath.display()))?;
+    let old: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| {
+        format!(
+            "{}: not a dataset manifest ({e}): refusing to mix a dataset into the folder",
+            mpath.display()
+        )
+    })?;
+    if old != *m {
+        return Err(format!(
+            "holds another dataset (scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}); \
+             this one is scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}: use another --out",
+            crate::scene::printable(&old.scene),
+            old.scene_hash,
+            old.seed,
+            old.frames,
+            old.randomize_lighting,
+            old.randomize_noise,
+            old.occluded_fraction,
+            crate::scene::printable(&m.scene),
+            m.scene_hash,
+            m.seed,
+            m.frames,
+            m.randomize_lighting,
+            m.randomize_noise,
+            m.occluded_fraction
+        ));
+    }
+    Ok(true)
+}
+
+/// The complete frames of `DIR/labels.jsonl` (by frame index): a line whose frame is
+/// outside the dataset is refused; a line cut by a crash, or whose PNG is missing, is
+/// skipped (that frame is made again).
+fn read_label_lines(
+    path: &Path,
+    rgb_dir: &Path,
+    frames: u32,
+) -> Result<BTreeMap<u32, Value>, DatasetError> {
+    let mut out = BTreeMap::new();
+    if fs::symlink_metadata(path).is_err() {
+        return Ok(out);
+    }
+    let max = (u64::from(frames) + 16) * MAX_LABEL_LINE_BYTES;
+    let bytes =
+        crate::input::read_bounded(path, max, "label file").map_err(|why| write_err(path, why))?;
+    for (n, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        if line.iter().all(u8::is_ascii_whitespace) {
+            continue;
+        }
+        let Ok(v) = serde_json::from_slice::<Value>(line) else {
+            eprintln!(
+                "{}: line {} unreadable (cut by a crash?), its frame will be made again",
+                path.display(),
+                n + 1
+            );
+            continue;
+        };
+        let Some(k) = v["frame"].as_u64().and_then(|k| u32::try_from(k).ok()) else {
+            return Err(write_err(
+                path,
+                format!("line {}: no frame index: not this dataset's", n + 1),
+            ));
+        };
+        if k >= frames {
+            return Err(write_err(
+                path,
+                format!(
+                    "line {}: frame {k} is outside this dataset of {frames} frames: refusing to adopt it",
+                    n + 1
+                ),
+            ));
+        }
+        if rgb_dir.join(frame_file(k)).is_file() {
+            out.entry(k).or_insert(v);
+        }
+    }
+    Ok(out)
+}
+
+/// Frame `k`'s PNG, in `000000/rgb/`.
+fn frame_file(k: u32) -> String {
+    format!("{k:06}.png")
+}
+
+/// Generates the dataset, or resumes it; see the module doc.
 pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, DatasetError> {
     if opts.frames == 0 {
         return Err(DatasetError::Option("--frames must be at least 1".into()));
@@ -410,6 +585,25 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         ));
     }
     crate::check::check(scene)?;
+    let manifest = DatasetManifest {
+        scene: scene.name.clone(),
+        scene_hash: crate::batch::scene_hash(scene),
+        seed: opts.seed,
+        frames: opts.frames,
+        randomize_lighting: opts.randomize_lighting,
+        randomize_noise: opts.randomize_noise,
+        occluded_fraction: opts.occluded_fraction,
+    };
+    let output = |reason: String| DatasetError::Output {
+        path: opts.out.clone(),
+        reason,
+    };
+    dataset_folder(&opts.out, &manifest).map_err(output)?;
+    fs::create_dir_all(&opts.out).map_err(|e| output(format!("cannot create it: {e}")))?;
+    let _lock = crate::output::lock_folder(&opts.out)
+        .map_err(|(path, reason)| DatasetError::Output { path, reason })?;
+    // Again under the lock: another dataset may have started meanwhile.
+    let resuming = dataset_folder(&opts.out, &manifest).map_err(output)?;
     let scene_dir = opts.out.join("000000");
     let rgb_dir = scene_dir.join("rgb");
     let models_dir = opts.out.join("models");
@@ -426,10 +620,38 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             path: rgb_dir.clone(),
             reason: format!("not writable: {e}"),
         })?;
+    let mpath = opts.out.join(MANIFEST);
+    if !resuming {
+        let text =
+            serde_json::to_string_pretty(&manifest).map_err(|e| write_err(&mpath, e))? + "\n";
+        write_atomic(&mpath, text.as_bytes()).map_err(|e| write_err(&mpath, e))?;
+    }
     write_models(scene, &opts.out)?;
     let readme = opts.out.join("README.md");
     write_atomic(&readme, dataset_readme(scene, opts).as_bytes())
         .map_err(|e| write_err(&readme, e))?;
+    let lpath = opts.out.join(LABEL_LINES);
+    crate::output::check_file(&lpath).map_err(|why| write_err(&lpath, why))?;
+    let done = read_label_lines(&lpath, &rgb_dir, opts.frames)?;
+    let resumed = u32::try_from(done.len()).unwrap_or(u32::MAX);
+    let mut lines_file = fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&lpath)
+        .map_err(|e| write_err(&lpath, e))?;
+    // A line cut by a crash ends without a newline: end it, so the next line starts on
+    // its own (the cut line is skipped when read, its frame made again).
+    if fs::metadata(&lpath).is_ok_and(|m| m.len() > 0) {
+        let mut last = [0u8; 1];
+        let ends_cut = fs::File::open(&lpath).is_ok_and(|mut f| {
+            use std::io::{Read, Seek, SeekFrom};
+            f.seek(SeekFrom::End(-1)).is_ok() && f.read_exact(&mut last).is_ok() && last[0] != b'\n'
+        });
+        if ends_cut {
+            writeln!(lines_file).map_err(|e| write_err(&lpath, e))?;
+        }
+    }
+    let lines_file = Mutex::new(lines_file);
 
     let mut source = FrameSource::new(scene, ViewKind::Camera)?;
     let adapter = source.renderer().adapter_info().name.clone();
@@ -437,34 +659,66 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     let base_effects = scene.noise;
     let started = Instant::now();
     let bar = progress_bar(opts);
-    let mut labels: BTreeMap<u32, FrameLabels> = BTreeMap::new();
+    bar.inc(u64::from(resumed));
     let mut frame_ms = Vec::new();
-    // PNG encoding and writing run on two threads beside the renderer.
-    let (tx, rx) = mpsc::sync_channel::<(u32, RgbaImage)>(4);
+    let mut rendered = 0u32;
+    // PNG encoding, writing and the label line run on two threads beside the renderer.
+    // The first write error stops everything: no frame is rendered or written after it.
+    let (tx, rx) = mpsc::sync_channel::<(u32, RgbaImage, String)>(4);
     let rx = Arc::new(Mutex::new(rx));
-    let (done_tx, done_rx) = mpsc::channel::<(u32, Result<(), DatasetError>)>();
+    let first_error: Mutex<Option<DatasetError>> = Mutex::new(None);
+    let stopped = AtomicBool::new(false);
+    let written = AtomicU32::new(0);
+    let fail = |e: DatasetError| {
+        stopped.store(true, Ordering::SeqCst);
+        if let Ok(mut w) = first_error.lock() {
+            w.get_or_insert(e);
+        }
+    };
     let result: Result<(), DatasetError> = std::thread::scope(|s| {
         for _ in 0..2 {
             let rx = Arc::clone(&rx);
-            let done_tx = done_tx.clone();
             let rgb_dir = rgb_dir.clone();
+            let (lines_file, lpath, stopped, written, fail) =
+                (&lines_file, &lpath, &stopped, &written, &fail);
             s.spawn(move || {
                 loop {
                     let job = match rx.lock() {
                         Ok(guard) => guard.recv(),
                         Err(_) => return,
                     };
-                    let Ok((k, img)) = job else {
+                    let Ok((k, img, line)) = job else {
                         return;
                     };
-                    let path = rgb_dir.join(format!("{k:06}.png"));
-                    let _ = done_tx.send((k, write_png_atomic(&path, &img)));
+                    if stopped.load(Ordering::SeqCst) {
+                        continue;
+                    }
+                    let path = rgb_dir.join(frame_file(k));
+                    if let Err(e) = write_png_atomic(&path, &img) {
+                        fail(e);
+                        continue;
+                    }
+                    // The frame is on disk: its labels, in one write.
+                    let Ok(mut f) = lines_file.lock() else {
+                        return;
+                    };
+                    if let Err(e) = f.write_all(line.as_bytes()) {
+                        drop(f);
+                        fail(write_err(lpath, e));
+                        continue;
+                    }
+                    written.fetch_add(1, Ordering::Relaxed);
                 }
             });
         }
-        drop(done_tx);
         let mut render_all = || -> Result<(), DatasetError> {
             for k in 0..opts.frames {
+                if stopped.load(Ordering::SeqCst) {
+                    break;
+                }
+                if done.contains_key(&k) {
+                    continue;
+                }
                 let t0 = Instant::now();
                 let d = draw_frame(scene, opts, k);
                 let tb = Testbed::new_posed(
@@ -487,9 +741,12 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                     &unoccluded,
                     d.chaser_o3.is_some(),
                 );
-                labels.insert(k, l);
+                let mut line = serde_json::to_string(&frame_labels_json(&scene.camera, k, &l))
+                    .map_err(|e| write_err(&lpath, e))?;
+                line.push('\n');
                 frame_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-                if tx.send((k, img)).is_err() {
+                rendered += 1;
+                if tx.send((k, img, line)).is_err() {
                     break;
                 }
                 bar.inc(1);
@@ -500,30 +757,37 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         drop(tx);
         r
     });
-    // Writers are joined: collect which frames are on disk.
-    let mut written = Vec::new();
-    let mut write_error = None;
-    for (k, r) in done_rx.try_iter() {
-        match r {
-            Ok(()) => written.push(k),
-            Err(e) => write_error = write_error.or(Some(e)),
-        }
-    }
-    written.sort_unstable();
-    labels.retain(|k, _| written.binary_search(k).is_ok());
-    write_labels(scene, &opts.out, &scene_dir, &labels)?;
+    // The writers are joined.
     bar.finish_and_clear();
-    result?;
-    if let Some(e) = write_error {
-        return Err(e);
+    if let Some(e) = first_error.into_inner().ok().flatten() {
+        return Err(DatasetError::Stopped {
+            error: Box::new(e),
+            rendered,
+            written: written.into_inner(),
+        });
     }
+    result?;
+    // Every frame and its line are on disk: the BOP and COCO files from the lines.
+    let lines = read_label_lines(&lpath, &rgb_dir, opts.frames)?;
+    if lines.len() as u64 != u64::from(opts.frames) {
+        return Err(write_err(
+            &lpath,
+            format!(
+                "lists {} of the {} frames after the run: the labels were not all written",
+                lines.len(),
+                opts.frames
+            ),
+        ));
+    }
+    write_labels(scene, &opts.out, &scene_dir, &lines)?;
     let wall_s = started.elapsed().as_secs_f64();
     frame_ms.sort_by(f64::total_cmp);
     Ok(DatasetSummary {
         frames: opts.frames,
+        resumed,
         wall_s,
-        frames_per_s: f64::from(opts.frames) / wall_s,
-        median_frame_ms: frame_ms[frame_ms.len() / 2],
+        frames_per_s: f64::from(rendered) / wall_s,
+        median_frame_ms: frame_ms.get(frame_ms.len() / 2).copied().unwrap_or(0.0),
         adapter,
     })
 }
@@ -562,61 +826,44 @@ pub fn cam_k_opencv(camera: &Camera) -> [f64; 9] {
     ]
 }
 
-fn write_labels(
-    scene: &Scene,
-    out: &Path,
-    scene_dir: &Path,
-    labels: &BTreeMap<u32, FrameLabels>,
-) -> Result<(), DatasetError> {
-    let cam = &scene.camera;
-    let mut scene_camera = serde_json::Map::new();
-    let mut scene_gt = serde_json::Map::new();
-    let mut gt_info = serde_json::Map::new();
-    let mut images = Vec::new();
-    let mut annotations = Vec::new();
-    for (&k, l) in labels {
-        let key = k.to_string();
-        scene_camera.insert(
-            key.clone(),
-            json!({ "cam_K": cam_k_opencv(cam), "depth_scale": 1.0 }),
-        );
-        scene_gt.insert(
-            key.clone(),
-            json!([{ "obj_id": GEAR_OBJ_ID, "cam_R_m2c": l.cam_r_m2c, "cam_t_m2c": l.cam_t_m2c }]),
-        );
-        let all: u64 = l.px_all.iter().sum();
-        let visib: u64 = l.px_visib.iter().sum();
-        gt_info.insert(
-            key,
-            json!([{
-                "bbox_obj": l.bbox_obj,
-                "bbox_visib": l.bbox_visib,
-                "px_count_all": all,
-                "px_count_valid": all,
-                "px_count_visib": visib,
-                "visib_fract": if all > 0 { visib as f64 / all as f64 } else { 0.0 },
-                "tires_px_count_all": l.px_all,
-                "tires_px_count_visib": l.px_visib,
-                "chaser_raised": l.occluder,
-            }]),
-        );
-        images.push(json!({
+/// Frame `k`'s line of `labels.jsonl`: everything the BOP and COCO files say about it,
+/// under the keys `scene_camera`, `scene_gt`, `scene_gt_info` (BOP, frame key `k`),
+/// `coco_image` and `coco_annotation` (COCO), and `frame` = k.
+pub fn frame_labels_json(cam: &Camera, k: u32, l: &FrameLabels) -> Value {
+    let all: u64 = l.px_all.iter().sum();
+    let visib: u64 = l.px_visib.iter().sum();
+    let flat: Vec<Value> = l
+        .keypoints
+        .iter()
+        .flat_map(|&(x, y, v)| [json!(x), json!(y), json!(v)])
+        .collect();
+    let bbox = if l.bbox_visib[0] >= 0 {
+        l.bbox_visib
+    } else {
+        l.bbox_obj
+    };
+    json!({
+        "frame": k,
+        "scene_camera": { "cam_K": cam_k_opencv(cam), "depth_scale": 1.0 },
+        "scene_gt": [{ "obj_id": GEAR_OBJ_ID, "cam_R_m2c": l.cam_r_m2c, "cam_t_m2c": l.cam_t_m2c }],
+        "scene_gt_info": [{
+            "bbox_obj": l.bbox_obj,
+            "bbox_visib": l.bbox_visib,
+            "px_count_all": all,
+            "px_count_valid": all,
+            "px_count_visib": visib,
+            "visib_fract": if all > 0 { visib as f64 / all as f64 } else { 0.0 },
+            "tires_px_count_all": l.px_all,
+            "tires_px_count_visib": l.px_visib,
+            "chaser_raised": l.occluder,
+        }],
+        "coco_image": {
             "id": k,
-            "file_name": format!("000000/rgb/{k:06}.png"),
+            "file_name": format!("000000/rgb/{}", frame_file(k)),
             "width": cam.width_px,
             "height": cam.height_px,
-        }));
-        let flat: Vec<Value> = l
-            .keypoints
-            .iter()
-            .flat_map(|&(x, y, v)| [json!(x), json!(y), json!(v)])
-            .collect();
-        let bbox = if l.bbox_visib[0] >= 0 {
-            l.bbox_visib
-        } else {
-            l.bbox_obj
-        };
-        annotations.push(json!({
+        },
+        "coco_annotation": {
             "id": k + 1,
             "image_id": k,
             "category_id": 1,
@@ -630,7 +877,30 @@ fn write_labels(
                 "z_mm": l.gear.position_mm.z, "roll_deg": l.gear.roll_deg,
                 "pitch_deg": l.gear.pitch_deg, "yaw_deg": l.gear.yaw_deg,
             },
-        }));
+        },
+    })
+}
+
+/// The BOP and COCO files from the frames' label lines (in frame order), each written
+/// atomically.
+fn write_labels(
+    scene: &Scene,
+    out: &Path,
+    scene_dir: &Path,
+    lines: &BTreeMap<u32, Value>,
+) -> Result<(), DatasetError> {
+    let mut scene_camera = serde_json::Map::new();
+    let mut scene_gt = serde_json::Map::new();
+    let mut gt_info = serde_json::Map::new();
+    let mut images = Vec::new();
+    let mut annotations = Vec::new();
+    for (&k, v) in lines {
+        let key = k.to_string();
+        scene_camera.insert(key.clone(), v["scene_camera"].clone());
+        scene_gt.insert(key.clone(), v["scene_gt"].clone());
+        gt_info.insert(key, v["scene_gt_info"].clone());
+        images.push(v["coco_image"].clone());
+        annotations.push(v["coco_annotation"].clone());
     }
     write_json(
         &scene_dir.join("scene_camera.json"),
@@ -760,8 +1030,12 @@ randomized: {noise}. Camera effects of the scene's `noise` section apply.
   per-tire counts are in `tires_px_count_*` (order front right, front left, B, C).
 - `models/obj_000001.ply`: the four tires as cylinders in the model frame, mm.
 
-Every file is written to a temporary name and renamed; the label files list exactly the
-frames on disk.
+Every file is written to a temporary name and renamed. `labels.jsonl` gets one line per
+frame, in one write, once its PNG is in place: an interrupted dataset lists there exactly
+its complete frames (`frame`, and that frame's `scene_camera`, `scene_gt`,
+`scene_gt_info`, `coco_image` and `coco_annotation` entries); running the same command
+again resumes it, and the BOP and COCO files are written when every frame is complete.
+`dataset.json` names the dataset (scene, seed, frames, options).
 "#,
         name = scene.name,
         frames = opts.frames,

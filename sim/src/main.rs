@@ -416,10 +416,19 @@ fn run(cli: Cli) -> Result<()> {
             };
             let summary = sim::dataset::generate(&s, &opts)
                 .with_context(|| format!("dataset of {}", scene.display()))?;
+            if summary.resumed > 0 {
+                eprintln!(
+                    "docksim: resumed {}: {} of its {} frames were already complete",
+                    out.display(),
+                    summary.resumed,
+                    summary.frames
+                );
+            }
             eprintln!(
-                "docksim: wrote {} frames to {} in {:.2} s: {:.1} frames/s (PNG writes included), median {:.1} ms to place, render and label a frame on {}",
+                "docksim: wrote {} frames to {} ({} made now) in {:.2} s: {:.1} frames/s (PNG writes included), median {:.1} ms to place, render and label a frame on {}",
                 summary.frames,
                 out.display(),
+                summary.frames - summary.resumed,
                 summary.wall_s,
                 summary.frames_per_s,
                 summary.median_frame_ms,

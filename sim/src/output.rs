@@ -2,7 +2,51 @@
 //! a FIFO, a socket or a folder with a regular file, and a folder output is a folder.
 
 use std::fs;
-use std::path::Path;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+/// The lock file of a batch, merge or dataset folder: one writer per folder.
+pub const LOCK_FILE: &str = ".docksim.lock";
+
+/// Holds `dir`'s advisory lock (the file [`LOCK_FILE`], holding the holder's PID) until
+/// dropped; refused when another process holds it. `Err((path, why))`.
+pub fn lock_folder(dir: &Path) -> Result<fs::File, (PathBuf, String)> {
+    let path = dir.join(LOCK_FILE);
+    check_file(&path).map_err(|why| (path.clone(), why))?;
+    let mut f = fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(|e| (path.clone(), format!("cannot open the lock file: {e}")))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(fs::TryLockError::WouldBlock) => {
+            let mut pid = String::new();
+            let _ = (&mut f).take(64).read_to_string(&mut pid);
+            let pid = pid.trim();
+            let by = if pid.is_empty() || pid.len() > 20 {
+                "another docksim".to_owned()
+            } else {
+                format!("another docksim (PID {})", crate::scene::printable(pid))
+            };
+            return Err((
+                dir.to_owned(),
+                format!(
+                    "folder in use by {by}: one batch, merge or dataset per folder at a time (lock {}); wait for it or use another --out",
+                    path.display()
+                ),
+            ));
+        }
+        Err(fs::TryLockError::Error(e)) => {
+            return Err((path, format!("cannot lock the folder: {e}")));
+        }
+    }
+    let _ = f.set_len(0);
+    let _ = f.write_all(format!("{}\n", std::process::id()).as_bytes());
+    Ok(f)
+}
 
 /// What a path of this type is, in words ("a FIFO", "a folder").
 pub(crate) fn kind(ft: &fs::FileType) -> &'static str {
