@@ -498,6 +498,17 @@ fn foreign_line(r: &RunLine, m: &Manifest) -> Option<String> {
 /// The runs of `path`, each checked against the manifest `m`: a line of another batch
 /// (a seed, an index or a shard that `m` does not give) is refused, naming its line.
 fn read_runs(path: &Path, m: &Manifest) -> Result<Vec<RunLine>, BatchError> {
+    Ok(read_run_lines(path, m)?
+        .into_iter()
+        .map(|(r, _)| r)
+        .collect())
+}
+
+/// [`read_runs`], each run with its line as written (no newline): a merge copies the
+/// lines byte for byte, so a merged record equals the run's own (serde_json's default
+/// float parsing may move a value by one unit in the last place, which re-serializing
+/// would write).
+fn read_run_lines(path: &Path, m: &Manifest) -> Result<Vec<(RunLine, String)>, BatchError> {
     let Ok(f) = fs::File::open(path) else {
         return Ok(Vec::new());
     };
@@ -515,7 +526,7 @@ fn read_runs(path: &Path, m: &Manifest) -> Result<Vec<RunLine>, BatchError> {
                     format!("line {}: {why}; refusing to adopt it", n + 1),
                 ));
             }
-            out.push(r);
+            out.push((r, line));
         } else {
             eprintln!(
                 "{}: line {} unreadable, its run will be redone",
@@ -527,31 +538,68 @@ fn read_runs(path: &Path, m: &Manifest) -> Result<Vec<RunLine>, BatchError> {
     Ok(out)
 }
 
-/// The shard from the options or the environment: `--shard-index`/`--shard-count`, else
-/// `SLURM_ARRAY_TASK_ID` (0-based, as Slurm's `--array=0-N`) with `SLURM_ARRAY_TASK_COUNT`,
-/// else `JOB_COMPLETION_INDEX` (Kubernetes Indexed Jobs) with `count`.
+/// The shard from the options or the environment; [`shard_from_env`] with the process's
+/// environment.
 pub fn shard_from(index: Option<u64>, count: Option<u64>) -> Result<(u64, u64), BatchError> {
-    let env = |k: &str| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.trim().parse::<u64>().ok())
+    shard_from_env(index, count, &|k| {
+        std::env::var_os(k).map(|v| v.to_string_lossy().into_owned())
+    })
+}
+
+/// The shard (index, count) of this task, from the options or the environment `env`:
+///
+/// 1. `--shard-index i --shard-count n`: shard i of n; the environment is not read.
+/// 2. `SLURM_ARRAY_TASK_ID` set, with `--shard-count n`: the array task id is the shard
+///    index (it must be below n). A resubmitted task (`sbatch --array=7 ... --shard-count
+///    50`) runs its own shard.
+/// 3. `SLURM_ARRAY_TASK_ID` set, no `--shard-count`: the task's place in the array,
+///    (ID − `SLURM_ARRAY_TASK_MIN`) / `SLURM_ARRAY_TASK_STEP`, of `SLURM_ARRAY_TASK_COUNT`
+///    shards: `--array=0-3`, `--array=1-4` and `--array=0-6:2` each run shards 0-3 of 4.
+///    Refused when a variable is missing or not an integer, the id is not on the grid
+///    MIN + k·STEP, the array is not a regular range (MIN + (COUNT − 1)·STEP ≠ MAX, or k
+///    ≥ COUNT), or COUNT is 1 (most likely one task of a larger array resubmitted, which
+///    would otherwise run the whole batch): each message names the variables and the fix.
+/// 4. `JOB_COMPLETION_INDEX` (Kubernetes Indexed Jobs) with `--shard-count n`.
+/// 5. Otherwise shard 0 of `--shard-count` (default 1: the whole batch).
+pub fn shard_from_env(
+    index: Option<u64>,
+    count: Option<u64>,
+    env: &dyn Fn(&str) -> Option<String>,
+) -> Result<(u64, u64), BatchError> {
+    let bad = |m: String| BatchError::Option(m);
+    // The variable `k` as an integer; `None` when unset.
+    let int = |k: &str| -> Result<Option<u64>, BatchError> {
+        match env(k) {
+            None => Ok(None),
+            Some(v) => v.trim().parse::<u64>().map(Some).map_err(|_| {
+                bad(format!(
+                    "{k}={v:?} is not a non-negative integer: cannot tell this task's shard; give --shard-count N (with SLURM_ARRAY_TASK_ID the array task id is then the shard index), or --shard-index i --shard-count N"
+                ))
+            }),
+        }
     };
     let (i, n) = match (index, count) {
         (Some(i), Some(n)) => (i, n),
-        (Some(_), None) => {
-            return Err(BatchError::Option(
-                "--shard-index needs --shard-count".into(),
-            ));
-        }
+        (Some(_), None) => return Err(bad("--shard-index needs --shard-count".into())),
         (None, count) => {
-            if let (Some(i), Some(n)) = (
-                env("SLURM_ARRAY_TASK_ID"),
-                count.or(env("SLURM_ARRAY_TASK_COUNT")),
-            ) {
-                (i, n)
-            } else if let Some(i) = env("JOB_COMPLETION_INDEX") {
+            if let Some(id) = int("SLURM_ARRAY_TASK_ID")? {
+                match count {
+                    Some(n) => {
+                        if id >= n {
+                            return Err(bad(format!(
+                                "SLURM_ARRAY_TASK_ID={id} with --shard-count {n}: with --shard-count the array task id is the shard index, which must be below {n}; submit --array=0-{} (resubmit a failed task by its own id, e.g. --array=3), give --shard-index i for another numbering, or drop --shard-count to number the tasks from SLURM_ARRAY_TASK_MIN/_STEP/_COUNT",
+                                n.saturating_sub(1),
+                            )));
+                        }
+                        (id, n)
+                    }
+                    None => slurm_array_shard(id, &int)?,
+                }
+            } else if let Some(i) = int("JOB_COMPLETION_INDEX")? {
                 let n = count.ok_or_else(|| {
-                    BatchError::Option("JOB_COMPLETION_INDEX is set: give --shard-count".into())
+                    bad(format!(
+                        "JOB_COMPLETION_INDEX={i} is set: give --shard-count (the Job's completions)"
+                    ))
                 })?;
                 (i, n)
             } else {
@@ -560,11 +608,63 @@ pub fn shard_from(index: Option<u64>, count: Option<u64>) -> Result<(u64, u64), 
         }
     };
     if n == 0 || i >= n {
-        return Err(BatchError::Option(format!(
+        return Err(bad(format!(
             "shard index {i} must be below the shard count {n} (> 0)"
         )));
     }
     Ok((i, n))
+}
+
+/// Rule 3 of [`shard_from_env`]: the shard of array task `id` from the array's
+/// `SLURM_ARRAY_TASK_MIN`/`_STEP`/`_COUNT`/`_MAX`.
+fn slurm_array_shard(
+    id: u64,
+    int: &dyn Fn(&str) -> Result<Option<u64>, BatchError>,
+) -> Result<(u64, u64), BatchError> {
+    let fix = "give --shard-count N (N: the array's task count; the array task id is then the shard index, so submit --array=0-(N-1))";
+    let need = |k: &str| -> Result<u64, BatchError> {
+        int(k)?.ok_or_else(|| {
+            BatchError::Option(format!(
+                "SLURM_ARRAY_TASK_ID={id} is set but {k} is not: the shard count is unknown (running the whole batch in every task would repeat it); {fix}"
+            ))
+        })
+    };
+    let count = need("SLURM_ARRAY_TASK_COUNT")?;
+    let min = need("SLURM_ARRAY_TASK_MIN")?;
+    let step = need("SLURM_ARRAY_TASK_STEP")?;
+    let array = format!(
+        "SLURM_ARRAY_TASK_ID={id}, SLURM_ARRAY_TASK_MIN={min}, SLURM_ARRAY_TASK_STEP={step}, SLURM_ARRAY_TASK_COUNT={count}"
+    );
+    if count == 0 || step == 0 {
+        return Err(BatchError::Option(format!(
+            "{array}: a count or step of 0 is not an array; {fix}"
+        )));
+    }
+    if count == 1 {
+        return Err(BatchError::Option(format!(
+            "{array}: a one-task array is most likely one task of a larger array resubmitted (sbatch --array={id}), and would run the whole batch; give --shard-count N (the original array's task count) to run shard {id} of N, or --shard-index 0 --shard-count 1 to run the whole batch in this task"
+        )));
+    }
+    if id < min || !(id - min).is_multiple_of(step) {
+        return Err(BatchError::Option(format!(
+            "{array}: the id is not on the array's grid MIN + k·STEP (a list such as --array=0,3,7 has no regular step); submit a range (--array=0-(N-1), or with a :step) or {fix}"
+        )));
+    }
+    let k = (id - min) / step;
+    let max = int("SLURM_ARRAY_TASK_MAX")?;
+    let regular = max.is_none_or(|max| {
+        Some(max)
+            == (count - 1)
+                .checked_mul(step)
+                .and_then(|d| d.checked_add(min))
+    });
+    if k >= count || !regular {
+        return Err(BatchError::Option(format!(
+            "{array}, SLURM_ARRAY_TASK_MAX={}: the array is not a regular range MIN, MIN+STEP, ..., MIN+(COUNT-1)·STEP (a list such as --array=0,1,5, or a part of an array resubmitted?); submit a range or {fix}",
+            max.map_or_else(|| "unset".to_owned(), |m| m.to_string())
+        )));
+    }
+    Ok((k, count))
 }
 
 /// Runs (or resumes) a batch; returns the summary.
@@ -640,6 +740,21 @@ pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, u
         None
     };
     if let Some(old) = old {
+        if old != manifest
+            && old.shard != manifest.shard
+            && (Manifest {
+                shard: manifest.shard,
+                ..old.clone()
+            }) == manifest
+        {
+            let ([i, n], [j, m]) = (old.shard, manifest.shard);
+            return Err(io_err(
+                &mpath,
+                format!(
+                    "holds shard {i} of {n} of this batch, but this task is shard {j} of {m}: a resubmitted Slurm array task (its shard is then taken from the new array)? give --shard-count {n} (the array task id is then the shard index) or --shard-index {i} --shard-count {n}; else use another --out"
+                ),
+            ));
+        }
         if old != manifest {
             return Err(io_err(
                 &mpath,
@@ -903,7 +1018,8 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, 
         }
     }
     let mut manifest: Option<Manifest> = None;
-    let mut runs: BTreeMap<u64, RunLine> = BTreeMap::new();
+    // Each run with its line as its shard wrote it.
+    let mut runs: BTreeMap<u64, (RunLine, String)> = BTreeMap::new();
     for d in dirs {
         let mpath = d.join("batch.json");
         let m = read_manifest(&mpath)?;
@@ -932,8 +1048,8 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, 
         } else {
             manifest = Some(m.clone());
         }
-        for r in read_runs(&d.join("runs.jsonl"), &m)? {
-            runs.entry(r.index).or_insert(r);
+        for (r, line) in read_run_lines(&d.join("runs.jsonl"), &m)? {
+            runs.entry(r.index).or_insert((r, line));
         }
     }
     let Some(mut m) = manifest else {
@@ -967,13 +1083,14 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, 
     let text = serde_json::to_string_pretty(&m).map_err(|e| io_err(&mpath, e))?;
     write_atomic(&mpath, text.as_bytes()).map_err(|e| io_err(&mpath, e))?;
     let mut lines = String::new();
-    for r in runs.values() {
-        lines.push_str(&serde_json::to_string(r).unwrap_or_default());
+    for (_, line) in runs.values() {
+        // Byte for byte: never re-serialized.
+        lines.push_str(line);
         lines.push('\n');
     }
     let rpath = out.join("runs.jsonl");
     write_atomic(&rpath, lines.as_bytes()).map_err(|e| io_err(&rpath, e))?;
-    let all: Vec<RunLine> = runs.into_values().collect();
+    let all: Vec<RunLine> = runs.into_values().map(|(r, _)| r).collect();
     write_summary(out, &m, &all)
 }
 
@@ -1161,6 +1278,163 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shard of a task with the variables `vars` and the options `index`/`count`.
+    fn shard_with(
+        vars: &[(&str, &str)],
+        index: Option<u64>,
+        count: Option<u64>,
+    ) -> Result<(u64, u64), BatchError> {
+        let map: BTreeMap<String, String> = vars
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+            .collect();
+        shard_from_env(index, count, &|k| map.get(k).cloned())
+    }
+
+    /// The variables Slurm sets in task `id` of `--array=min-max:step`.
+    fn array_task(id: u64, min: u64, max: u64, step: u64) -> Vec<(&'static str, String)> {
+        let count = (max - min) / step + 1;
+        vec![
+            ("SLURM_ARRAY_TASK_ID", id.to_string()),
+            ("SLURM_ARRAY_TASK_MIN", min.to_string()),
+            ("SLURM_ARRAY_TASK_MAX", max.to_string()),
+            ("SLURM_ARRAY_TASK_STEP", step.to_string()),
+            ("SLURM_ARRAY_TASK_COUNT", count.to_string()),
+        ]
+    }
+
+    #[test]
+    fn slurm_arrays_of_any_range_and_step_give_every_shard_once() {
+        for (min, max, step) in [(0, 3, 1), (1, 4, 1), (0, 6, 2), (5, 14, 3), (0, 49, 1)] {
+            let count = (max - min) / step + 1;
+            let mut seen = Vec::new();
+            for id in (min..=max).step_by(step as usize) {
+                let vars = array_task(id, min, max, step);
+                let vars: Vec<(&str, &str)> = vars.iter().map(|(k, v)| (*k, v.as_str())).collect();
+                let (i, n) = shard_with(&vars, None, None)
+                    .unwrap_or_else(|e| panic!("--array={min}-{max}:{step} task {id}: {e}"));
+                assert_eq!(n, count, "--array={min}-{max}:{step} task {id}");
+                seen.push(i);
+            }
+            assert_eq!(
+                seen,
+                (0..count).collect::<Vec<_>>(),
+                "--array={min}-{max}:{step}"
+            );
+        }
+        // Explicit options win over the environment.
+        let vars = array_task(1, 1, 4, 1);
+        let vars: Vec<(&str, &str)> = vars.iter().map(|(k, v)| (*k, v.as_str())).collect();
+        assert_eq!(
+            shard_with(&vars, Some(3), Some(5)).expect("explicit"),
+            (3, 5)
+        );
+        // With --shard-count the id is the shard: a resubmitted task keeps its shard.
+        let again = array_task(2, 2, 2, 1);
+        let again: Vec<(&str, &str)> = again.iter().map(|(k, v)| (*k, v.as_str())).collect();
+        assert_eq!(
+            shard_with(&again, None, Some(4)).expect("resubmitted"),
+            (2, 4)
+        );
+        // ... and without it, it is refused rather than run as the whole batch.
+        let e = shard_with(&again, None, None).expect_err("one-task array");
+        assert!(e.to_string().contains("--shard-count N"), "{e}");
+        let e = shard_with(&vars[..1], None, Some(1)).expect_err("id 1 of --shard-count 1");
+        assert!(e.to_string().contains("must be below 1"), "{e}");
+    }
+
+    #[test]
+    fn inconsistent_slurm_variables_are_refused_naming_them() {
+        let full = [
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_MAX", "6"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        let with = |k: &str, v: Option<&'static str>| -> Vec<(&'static str, &'static str)> {
+            let mut out: Vec<(&'static str, &'static str)> = full
+                .iter()
+                .copied()
+                .filter(|(name, _)| *name != k)
+                .collect();
+            if let Some(v) = v {
+                out.push((full.iter().find(|(n, _)| *n == k).expect("known").0, v));
+            }
+            out
+        };
+        assert_eq!(shard_with(&full, None, None).expect("consistent"), (1, 4));
+        for (vars, needle) in [
+            (
+                with("SLURM_ARRAY_TASK_COUNT", None),
+                "SLURM_ARRAY_TASK_COUNT is not",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_COUNT", Some("four")),
+                "SLURM_ARRAY_TASK_COUNT=\"four\"",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_COUNT", Some("")),
+                "SLURM_ARRAY_TASK_COUNT=\"\"",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_ID", Some("2a")),
+                "SLURM_ARRAY_TASK_ID=\"2a\"",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_MIN", None),
+                "SLURM_ARRAY_TASK_MIN is not",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_STEP", None),
+                "SLURM_ARRAY_TASK_STEP is not",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_STEP", Some("0")),
+                "a count or step of 0",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_ID", Some("3")),
+                "not on the array's grid",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_MIN", Some("4")),
+                "not on the array's grid",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_ID", Some("8")),
+                "not a regular range",
+            ),
+            (
+                with("SLURM_ARRAY_TASK_MAX", Some("9")),
+                "not a regular range",
+            ),
+            (with("SLURM_ARRAY_TASK_COUNT", Some("1")), "resubmitted"),
+        ] {
+            let e = shard_with(&vars, None, None).expect_err(needle).to_string();
+            assert!(e.contains(needle), "{vars:?}: {e}");
+            assert!(
+                e.contains("--shard-count"),
+                "{vars:?}: the fix is named: {e}"
+            );
+        }
+        // Without MAX (not needed) the others still decide.
+        assert_eq!(
+            shard_with(&with("SLURM_ARRAY_TASK_MAX", None), None, None).expect("no MAX"),
+            (1, 4)
+        );
+        // Kubernetes: the index needs --shard-count; a non-integer one is refused.
+        let k8s = [("JOB_COMPLETION_INDEX", "3")];
+        assert_eq!(
+            shard_with(&k8s, None, Some(5)).expect("indexed job"),
+            (3, 5)
+        );
+        assert!(shard_with(&k8s, None, None).is_err());
+        assert!(shard_with(&[("JOB_COMPLETION_INDEX", "x")], None, Some(5)).is_err());
+        // No environment: the whole batch, or shard 0 of --shard-count.
+        assert_eq!(shard_with(&[], None, None).expect("plain"), (0, 1));
+    }
 
     #[test]
     fn wilson_matches_known_values() {

@@ -147,10 +147,13 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// This shard (else SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX).
+        /// This shard (else from SLURM_ARRAY_TASK_ID: the id itself with --shard-count,
+        /// else (ID - SLURM_ARRAY_TASK_MIN) / SLURM_ARRAY_TASK_STEP; or
+        /// JOB_COMPLETION_INDEX).
         #[arg(long)]
         shard_index: Option<u64>,
-        /// Shard count (else SLURM_ARRAY_TASK_COUNT).
+        /// Shard count (else SLURM_ARRAY_TASK_COUNT). Give it when resubmitting array
+        /// tasks (sbatch --array=7 ... --shard-count 50): the task id is then the shard.
         #[arg(long)]
         shard_count: Option<u64>,
         /// Prediction on or off (default: the scene's).
