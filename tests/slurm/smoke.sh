@@ -4,6 +4,8 @@
 # slurmctld and slurmd started directly, stopped by PID on exit, even on failure), then
 #   1. the README's job script (docksim.sbatch, taken from README.md) as an array of 4,
 #      the merge chained with --dependency=afterok, merged summary.json == one machine's;
+#   1b. a lost task resubmitted (sbatch --array=2): refused alone, run as shard 2 of 4
+#      with --shard-count 4, merged again, the same;
 #   2. the offset array --array=1-4 and 3. the stepped array --array=0-6:2, the same;
 #   4. a task requeued (scontrol requeue) while it runs: it resumes, its run indices are
 #      unique, the merge complete and equal, its log holds both attempts (--open-mode);
@@ -242,7 +244,8 @@ wait_job() {
 # The README's submission: the array, then the merge after it with afterok.
 submit_array() {
     local w=$1 spec=$2 job merge
-    job=$(cd "$w" && sbatch --parsable --array="$spec" docksim.sbatch)
+    shift 2
+    job=$(cd "$w" && sbatch --parsable --array="$spec" docksim.sbatch "$@")
     job=${job%%;*}
     merge=$(cd "$w" && sbatch --parsable --dependency=afterok:"$job" --output=logs/merge-%j.out --wrap \
         'docksim merge runs/shard-* --out runs/all && jq -e ".runs == .runs_planned" runs/all/summary.json')
@@ -279,6 +282,26 @@ for spec in 0-3 1-4 0-6:2; do
     [ "$shards" = "[0,4] [1,4] [2,4] [3,4] " ] || { echo "--array=$spec: shards $shards" >&2; exit 1; }
     same_as_one_machine "$w" "--array=$spec (tasks $(cd "$w/runs" && echo shard-* | tr -d '\n'))"
 done
+
+# 1b: resubmitting a lost task as the README says: its shard folder gone (as when a task
+# failed before writing), `sbatch --array=2` alone is refused (a one-task array); with
+# the original count, `sbatch --array=2 docksim.sbatch --shard-count 4`, it runs shard 2
+# of 4 again, and the merge (again into runs/all) equals one machine's.
+read -r w _ <<<"${JOBS[0-3]}"
+rm -rf "$w/runs/shard-2" "$w/runs/all"
+job=$(cd "$w" && sbatch --parsable --array=2 docksim.sbatch)
+job=${job%%;*}
+if wait_job "$job" 300 2>/dev/null; then
+    echo "resubmit: sbatch --array=2 without --shard-count was not refused" >&2
+    exit 1
+fi
+grep -q "one-task array" "$w/logs/docksim-${job}_2.out" \
+    || { echo "resubmit: the refusal is not in the task's log" >&2; cat "$w/logs/docksim-${job}_2.out" >&2; exit 1; }
+[ ! -e "$w/runs/shard-2" ] || { echo "resubmit: the refused task wrote runs/shard-2" >&2; exit 1; }
+read -r job merge <<<"$(cd "$w" && submit_array . 2 --shard-count 4)"
+wait_job "$merge" 300
+[ "$(jq -c .shard "$w/runs/shard-2/batch.json")" = "[2,4]" ] || { echo "resubmit: not shard 2 of 4" >&2; exit 1; }
+same_as_one_machine "$w" "resubmitted task 2 (sbatch --array=2 docksim.sbatch --shard-count 4; refused without it)"
 
 # 4: a task requeued while it runs.
 w=$(workdir requeue)
