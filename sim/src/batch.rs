@@ -8,7 +8,9 @@
 //!   seed; running again into the same DIR skips the runs already in `runs.jsonl`, and a
 //!   DIR holding another scene's or seed's runs is refused.
 //! - **Shards.** A shard runs the global indices k with k mod n = i; `merge` joins shards
-//!   into exactly the summary one machine gives.
+//!   into exactly the summary one machine gives, copying each run's line byte for byte.
+//!   A task's shard comes from the options or its scheduler's variables
+//!   ([`shard_from_env`]: Slurm arrays of any range and step, Kubernetes Indexed Jobs).
 //! - **Failures.** An error or a panic inside one run is that run's outcome (`error`,
 //!   `panic`) and the batch goes on.
 //! - **Summary.** Counts per outcome, the success (docked) rate with its 95 % Wilson
@@ -647,7 +649,7 @@ fn slurm_array_shard(
     }
     if id < min || !(id - min).is_multiple_of(step) {
         return Err(BatchError::Option(format!(
-            "{array}: the id is not on the array's grid MIN + k·STEP (a list such as --array=0,3,7 has no regular step); submit a range (--array=0-(N-1), or with a :step) or {fix}"
+            "{array}: the id is not on the array's grid MIN + k·STEP; submit a range (--array=0-(N-1), or with a :step) or {fix}"
         )));
     }
     let k = (id - min) / step;
@@ -660,7 +662,7 @@ fn slurm_array_shard(
     });
     if k >= count || !regular {
         return Err(BatchError::Option(format!(
-            "{array}, SLURM_ARRAY_TASK_MAX={}: the array is not a regular range MIN, MIN+STEP, ..., MIN+(COUNT-1)·STEP (a list such as --array=0,1,5, or a part of an array resubmitted?); submit a range or {fix}",
+            "{array}, SLURM_ARRAY_TASK_MAX={}: the array is not a regular range MIN, MIN+STEP, ..., MIN+(COUNT-1)·STEP (a list such as --array=0,3,7, for which Slurm 22.05 sets STEP=1, or a part of an array resubmitted?); submit a range or {fix}",
             max.map_or_else(|| "unset".to_owned(), |m| m.to_string())
         )));
     }

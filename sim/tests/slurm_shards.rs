@@ -258,8 +258,9 @@ fn missing_or_inconsistent_slurm_variables_are_refused() {
     let mut bad_id = array_task(1, 0, 3, 1);
     bad_id[0].1 = "1.0".into();
     let off_grid = array_task(3, 0, 6, 2);
-    let mut list = array_task(5, 0, 5, 5);
-    list[4].1 = "3".into(); // --array=0,1,5: COUNT 3, MAX 5
+    // --array=0,3,7: Slurm 22.05 sets MIN 0, MAX 7, STEP 1, COUNT 3 (tests/slurm/smoke.sh).
+    let mut list = array_task(3, 0, 7, 1);
+    list[4].1 = "3".into();
     for (vars, what, needle) in [
         (&id_only, "no COUNT", "SLURM_ARRAY_TASK_COUNT is not"),
         (&bad_count, "COUNT=four", "SLURM_ARRAY_TASK_COUNT=\"four\""),

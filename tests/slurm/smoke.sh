@@ -6,6 +6,7 @@
 #      the merge chained with --dependency=afterok, merged summary.json == one machine's;
 #   1b. a lost task resubmitted (sbatch --array=2): refused alone, run as shard 2 of 4
 #      with --shard-count 4, merged again, the same;
+#   1c. a list array with no regular step (--array=0,3,7): every task refused;
 #   2. the offset array --array=1-4 and 3. the stepped array --array=0-6:2, the same;
 #   4. a task requeued (scontrol requeue) while it runs: it resumes, its run indices are
 #      unique, the merge complete and equal, its log holds both attempts (--open-mode);
@@ -241,6 +242,20 @@ wait_job() {
     return 1
 }
 
+# Waits until every task of job $1 has ended, however; prints their states.
+wait_ended() {
+    local id=$1 limit=${2:-300} i state
+    for ((i = 0; i < limit * 2; i++)); do
+        state=$(scontrol show job "$id" 2>/dev/null | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' | sort -u | tr '\n' ' ' || true)
+        case "$state" in
+            *PENDING* | *RUNNING* | *CONFIGURING* | *COMPLETING* | *REQUEUE* | "") sleep 0.5 ;;
+            *) echo "$state"; return 0 ;;
+        esac
+    done
+    echo "job $id still $state after $limit s" >&2
+    return 1
+}
+
 # The README's submission: the array, then the merge after it with afterok.
 submit_array() {
     local w=$1 spec=$2 job merge
@@ -291,10 +306,8 @@ read -r w _ <<<"${JOBS[0-3]}"
 rm -rf "$w/runs/shard-2" "$w/runs/all"
 job=$(cd "$w" && sbatch --parsable --array=2 docksim.sbatch)
 job=${job%%;*}
-if wait_job "$job" 300 2>/dev/null; then
-    echo "resubmit: sbatch --array=2 without --shard-count was not refused" >&2
-    exit 1
-fi
+state=$(wait_ended "$job")
+[ "$state" = "FAILED " ] || { echo "resubmit: sbatch --array=2 without --shard-count: $state, not FAILED (refused)" >&2; exit 1; }
 grep -q "one-task array" "$w/logs/docksim-${job}_2.out" \
     || { echo "resubmit: the refusal is not in the task's log" >&2; cat "$w/logs/docksim-${job}_2.out" >&2; exit 1; }
 [ ! -e "$w/runs/shard-2" ] || { echo "resubmit: the refused task wrote runs/shard-2" >&2; exit 1; }
@@ -302,6 +315,21 @@ read -r job merge <<<"$(cd "$w" && submit_array . 2 --shard-count 4)"
 wait_job "$merge" 300
 [ "$(jq -c .shard "$w/runs/shard-2/batch.json")" = "[2,4]" ] || { echo "resubmit: not shard 2 of 4" >&2; exit 1; }
 same_as_one_machine "$w" "resubmitted task 2 (sbatch --array=2 docksim.sbatch --shard-count 4; refused without it)"
+
+# 1c: a list array with no regular step (--array=0,3,7): every task refused, naming the
+# variables and the fix, nothing written.
+w=$(workdir list)
+job=$(cd "$w" && sbatch --parsable --array=0,3,7 docksim.sbatch)
+job=${job%%;*}
+state=$(wait_ended "$job")
+[ "$state" = "FAILED " ] || { echo "--array=0,3,7: tasks $state, not all FAILED (refused)" >&2; exit 1; }
+for id in 0 3 7; do
+    log=$w/logs/docksim-${job}_$id.out
+    grep -q "SLURM_ARRAY_TASK_ID=$id.*--shard-count" "$log" \
+        || { echo "--array=0,3,7: task $id's log lacks the refusal" >&2; cat "$log" >&2; exit 1; }
+done
+[ -z "$(ls "$w/runs")" ] || { echo "--array=0,3,7: a refused task wrote runs/" >&2; exit 1; }
+say "--array=0,3,7: each task refused: $(grep -h "docksim: error" "$w/logs/docksim-${job}_3.out" | cut -c1-160)..."
 
 # 4: a task requeued while it runs.
 w=$(workdir requeue)
