@@ -30,6 +30,8 @@ skip() {
 say() { echo "== slurm smoke [$(($(date +%s) - started)) s]: $*"; }
 
 # ---- Slurm and munge --------------------------------------------------------------
+# The daemons live in /usr/sbin, which a PATH may lack.
+export PATH="$PATH:/usr/sbin:/sbin"
 have_all() {
     local c
     for c in munged slurmctld slurmd sbatch squeue scontrol sinfo; do
@@ -48,12 +50,12 @@ if ! have_all || [ -n "${missing_jq:-}" ]; then
         chmod 755 /usr/sbin/policy-rc.d
         own_policy=1
     fi
-    install() {
+    apt_install() {
         DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
             slurm-wlm munge jq >/tmp/docksim-slurm-apt.log 2>&1
     }
     ok=0
-    install || { apt-get update >/dev/null 2>&1 && install; } || ok=$?
+    apt_install || { apt-get update >/dev/null 2>&1 && apt_install; } || ok=$?
     [ -n "$own_policy" ] && rm -f /usr/sbin/policy-rc.d
     [ "$ok" = 0 ] || skip "apt-get install slurm-wlm munge jq failed (log: /tmp/docksim-slurm-apt.log)"
     have_all || skip "slurm-wlm installed but its commands are not on PATH"
