@@ -1,12 +1,16 @@
 //! Frame to pose at 1280×1024 on one core: vision (grey, closing, binarization, edges,
-//! outlines, sub-pixel centroids, labels), P3P, selection and model-based refinement.
-//! The frames are drawn once by the CPU ray caster (`controller::synthetic`).
+//! outlines, sub-pixel centroids, labels), P3P, selection and model-based refinement,
+//! then the outline fit (`locate`, from scratch); the outline fit alone from a prior 3 mm
+//! and 1° off (`track`, as the closed loop calls it); and a frame whose front and rear
+//! tires overlap (roll 28°), from scratch (cold-start hypotheses) and tracking. The
+//! frames are drawn once by the CPU ray caster (`controller::synthetic`).
 //!
 //! `cargo bench -p controller --bench frame_to_pose`
 
 use controller::Locator;
 use controller::camera::Camera;
 use controller::gear::{GearGeometry, GearPose};
+use controller::locate::{Hints, Method};
 use controller::pose::PoseConfig;
 use controller::synthetic::SyntheticFrame;
 use controller::vision::{Frame, TireDetector, VisionConfig};
@@ -33,6 +37,14 @@ fn bench(c: &mut Criterion) {
                 yaw_deg: 8.0,
             },
         ),
+        (
+            "overlap",
+            GearPose {
+                position_mm: DVec3::new(400.0, 0.0, -111.2),
+                roll_deg: 28.0,
+                ..GearPose::default()
+            },
+        ),
     ];
     let mut group = c.benchmark_group("frame_to_pose_1280x1024");
     for (name, pose) in poses {
@@ -42,10 +54,32 @@ fn bench(c: &mut Criterion) {
         let frame = Frame::from_rgba(&img);
         let mut loc =
             Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
-        loc.locate(&frame, None)
+        let cold = loc
+            .locate(&frame, None)
             .expect("the bench frame holds the gear");
+        assert_eq!(
+            cold.method == Method::Hypotheses,
+            name == "overlap",
+            "{name}: {:?}",
+            cold.method
+        );
         group.bench_function(format!("locate/{name}"), |b| {
             b.iter(|| black_box(loc.locate(black_box(&frame), None)).is_ok())
+        });
+        let prior = GearPose {
+            position_mm: pose.position_mm + DVec3::new(3.0, -2.0, 2.0),
+            roll_deg: pose.roll_deg + 1.0,
+            pitch_deg: pose.pitch_deg - 1.0,
+            yaw_deg: pose.yaw_deg + 1.0,
+        };
+        let hints = Hints {
+            prior: Some(&prior),
+            ..Hints::default()
+        };
+        let tracked = loc.locate_with(&frame, &hints).expect("tracked");
+        assert_eq!(tracked.method, Method::Tracked, "{name}");
+        group.bench_function(format!("track/{name}"), |b| {
+            b.iter(|| black_box(loc.locate_with(black_box(&frame), &hints)).is_ok())
         });
         let mut det = TireDetector::new(VisionConfig::default(), cam, gear).expect("valid");
         group.bench_function(format!("vision_only/{name}"), |b| {

@@ -28,9 +28,11 @@ use crate::pose::fit::{self, FitOptions, FitScratch, Occluder, PoseFit};
 use crate::pose::{self, PoseConfig, PoseSolution};
 use crate::vision::{Detection, Frame, TireDetector, VisionConfig, tires};
 
-/// Search range of the outline fit from a tracking prior, pixels: a prediction 12 px off
-/// is about 4 mm or 1.5° at the working distance, beyond the predictors' errors.
-pub const TRACK_SEARCH_PX: f64 = 12.0;
+/// Search range of the outline fit from a tracking prior, pixels: the front tires sit
+/// about 290 mm from the camera, where 1° of yaw moves them 19 px; 24 px covers a
+/// prediction about 1° and 2 mm off in one step (farther priors converge over several
+/// steps, or fall back to a cold start).
+pub const TRACK_SEARCH_PX: f64 = 24.0;
 
 /// Search range of the outline fit from the blobs' P3P pose, pixels.
 pub const POLISH_SEARCH_PX: f64 = 6.0;
@@ -87,16 +89,14 @@ fn sweep_hypotheses(
         }
     }
     let mut scored: Vec<(f64, GearPose)> = Vec::new();
+    // Blob pairs in one order: the other is the same pose with the tires swapped.
     for i in 0..points.len() {
-        for j in 0..points.len() {
-            if i == j {
-                continue;
-            }
+        for j in i + 1..points.len() {
             let (pi, pj) = (points[i], points[j]);
             let dn = pj - pi;
             for ti in 0..4 {
                 for tj in 0..4 {
-                    if ti == tj || (ti < 2) == (tj < 2) && ti > tj {
+                    if ti == tj {
                         continue;
                     }
                     let dg = centres[tj] - centres[ti];
@@ -111,11 +111,23 @@ fn sweep_hypotheses(
                         let phi = k as f64 * std::f64::consts::TAU / SWEEP_STEPS as f64;
                         let rot = DQuat::from_axis_angle(dn.normalize(), phi) * align;
                         let t = mid_n - rot * mid_g;
-                        let mut hits = 0usize;
-                        let mut total = 0usize;
+                        // The tires' centres first: three of four must be dark (or behind
+                        // the chaser's body) before the interiors are probed.
                         let mut centres_px = [DVec2::ZERO; 4];
+                        let mut centres_ok = 0;
                         for (cp, c) in centres_px.iter_mut().zip(&centres) {
                             *cp = camera.project_nav(rot * *c + t).unwrap_or(DVec2::NAN);
+                            centres_ok += usize::from(
+                                cp.is_finite()
+                                    && (dark(*cp) || occluders.iter().any(|o| o.covers(*cp, 0.0))),
+                            );
+                        }
+                        if centres_ok < 3 {
+                            continue;
+                        }
+                        let mut hits = 0usize;
+                        let mut total = 0usize;
+                        for c in &centres {
                             for p in &probes {
                                 let Ok(px) = camera.project_nav(rot * (*c + *p) + t) else {
                                     total += 1;
@@ -410,10 +422,6 @@ impl Locator {
         threshold: u8,
         occluders: &[Occluder],
     ) -> std::result::Result<Location, Option<Error>> {
-        let mut all: Vec<tires::TireBlob> = blobs.to_vec();
-        all.extend_from_slice(self.detector.pieces());
-        all.truncate(12);
-        let labellings = tires::label_ranked(&all, &self.camera, &self.gear, MAX_HYPOTHESES);
         let sweeps = {
             let det = &self.detector;
             sweep_hypotheses(
@@ -444,10 +452,14 @@ impl Locator {
                 break;
             }
         }
+        // Then the labellings of the blobs and of the pseudo-tires split off them.
+        let mut all: Vec<tires::TireBlob> = blobs.to_vec();
         let labellings = if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
             Vec::new()
         } else {
-            labellings
+            all.extend_from_slice(self.detector.pieces());
+            all.truncate(12);
+            tires::label_ranked(&all, &self.camera, &self.gear, MAX_HYPOTHESES)
         };
         for (order, keypoints_px, front_merged) in labellings {
             let Ok(cands) = pose::candidates(&self.camera, &self.gear, &self.pose, &keypoints_px)

@@ -251,3 +251,42 @@ fn a_camera_of_another_size_is_refused() {
         .expect_err("size mismatch");
     assert!(err.to_string().contains("640"), "{err}");
 }
+
+#[test]
+fn overlapping_tires_in_rendered_frames_are_located() {
+    // Poses where a front tire's image touches (within 3 px) or overlaps a rear one's
+    // (refused before the outline fit): from scratch and tracking from a prior 3 mm and 1° off, on wgpu's frames.
+    let (cam, gear) = (Camera::default(), GearGeometry::default());
+    let mut loc =
+        Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
+    for pose in [
+        at(DVec3::ZERO, 28.0, 0.0, 0.0),
+        at(DVec3::ZERO, -28.0, 0.0, 0.0),
+        at(DVec3::new(24.0, 24.4, -5.7), -1.8, 9.2, -1.5),
+        at(DVec3::new(17.0, -4.8, -14.2), 10.0, 6.1, 8.0),
+    ] {
+        assert!(
+            !refine::tires_apart(&cam, &gear, &pose, 3.0).expect("projects"),
+            "{pose:?}: the tires' images stand apart, the case is not tested"
+        );
+        let img = render(&pose);
+        let frame = Frame::from_rgba(&img);
+        let prior = GearPose {
+            position_mm: pose.position_mm + DVec3::new(3.0, -2.0, 2.0),
+            roll_deg: pose.roll_deg + 1.0,
+            ..pose
+        };
+        for p in [None, Some(&prior)] {
+            let hints = controller::locate::Hints {
+                prior: p,
+                ..Default::default()
+            };
+            let got = loc
+                .locate_with(&frame, &hints)
+                .unwrap_or_else(|e| panic!("{pose:?} (prior {}): {e}", p.is_some()));
+            let (dp, da) = got.pose().error_to(&pose);
+            eprintln!("{pose:?} {:?}: {dp:.3} mm, {da:.3}°", got.method);
+            assert!(dp < 1.5 && da < 0.5, "{pose:?}: {dp} mm, {da}°");
+        }
+    }
+}

@@ -65,7 +65,7 @@ impl Default for FitOptions {
     fn default() -> Self {
         Self {
             search_px: 12.0,
-            spacing_px: 4.0,
+            spacing_px: 5.0,
             max_iterations: 12,
             min_contrast: 40.0,
         }
@@ -255,6 +255,7 @@ pub struct FitScratch {
     hull: Vec<usize>,
     hulls: [Vec<DVec2>; 4],
     hull_ids: [Vec<usize>; 4],
+    boxes: [(DVec2, DVec2); 4],
     profile: Vec<f64>,
 }
 
@@ -338,6 +339,10 @@ fn outline_samples(
         hull_indices(&s.rim, &mut s.order, &mut s.hull);
         s.hulls[k].clear();
         s.hulls[k].extend(s.hull.iter().map(|&i| s.rim[i]));
+        s.boxes[k] = s.hulls[k].iter().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
         s.hull_ids[k].clear();
         s.hull_ids[k].extend_from_slice(&s.hull);
     }
@@ -373,11 +378,17 @@ fn outline_samples(
                 if px.x < 2.0 || px.y < 2.0 || px.x > w - 2.0 || px.y > h - 2.0 {
                     continue;
                 }
-                let hidden = (0..4)
-                    .any(|o| o != k && outside_distance(&s.hulls[o], px) < NEIGHBOUR_MARGIN_PX)
-                    || occluders
-                        .iter()
-                        .any(|oc| oc.covers(px, NEIGHBOUR_MARGIN_PX));
+                let hidden = (0..4).any(|o| {
+                    let (lo, hi) = s.boxes[o];
+                    o != k
+                        && px.x > lo.x - NEIGHBOUR_MARGIN_PX
+                        && px.y > lo.y - NEIGHBOUR_MARGIN_PX
+                        && px.x < hi.x + NEIGHBOUR_MARGIN_PX
+                        && px.y < hi.y + NEIGHBOUR_MARGIN_PX
+                        && outside_distance(&s.hulls[o], px) < NEIGHBOUR_MARGIN_PX
+                }) || occluders
+                    .iter()
+                    .any(|oc| oc.covers(px, NEIGHBOUR_MARGIN_PX));
                 if !hidden {
                     s.samples.push(Sample {
                         tire: k,
@@ -409,8 +420,20 @@ fn grey_at(frame: &Frame<'_>, p: DVec2) -> Option<f64> {
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
+/// Grey level of the pixel holding `p`, `None` outside the frame.
+#[inline]
+fn grey_nearest(frame: &Frame<'_>, p: DVec2) -> Option<f64> {
+    let (w, h) = (frame.width() as f64, frame.height() as f64);
+    if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w && p.y < h) {
+        return None;
+    }
+    Some(frame.gray(p.x as usize, p.y as usize) as f64)
+}
+
 /// Signed distance along `normal` from `px` to the nearest dark-to-bright edge within
-/// `search` pixels, or `None`.
+/// `search` pixels, or `None`. The profile is read a pixel at a time (nearest pixel);
+/// the crossing found is then measured on bilinear samples around it, against the level
+/// halfway between the grey just inside and just outside it.
 fn find_edge(
     frame: &Frame<'_>,
     px: DVec2,
@@ -422,7 +445,7 @@ fn find_edge(
     let m = search.ceil().max(2.0) as i64;
     profile.clear();
     for k in -m..=m {
-        profile.push(grey_at(frame, px + normal * k as f64)?);
+        profile.push(grey_nearest(frame, px + normal * k as f64)?);
     }
     let g = &profile[..];
     let (lo, hi) = g
@@ -433,20 +456,18 @@ fn find_edge(
     if hi - lo < min_contrast {
         return None;
     }
-    let crossing = |level: f64, from: usize, to: usize| -> Option<(usize, f64)> {
-        let mut best: Option<(usize, f64)> = None;
-        for k in from..to.min(g.len() - 1) {
-            if g[k] < level && g[k + 1] >= level {
-                let t = (k as i64 - m) as f64 + (level - g[k]) / (g[k + 1] - g[k]);
-                if best.is_none_or(|(_, b)| t.abs() < b.abs()) {
-                    best = Some((k, t));
-                }
-            }
+    let level = 0.5 * (lo + hi);
+    let mut best: Option<usize> = None;
+    for k in 0..g.len() - 1 {
+        if g[k] < level
+            && g[k + 1] >= level
+            && best.is_none_or(|b| (k as i64 - m).abs() < (b as i64 - m).abs())
+        {
+            best = Some(k);
         }
-        best
-    };
-    let (k, t) = crossing(0.5 * (lo + hi), 0, g.len())?;
-    // The level from the grey just either side of this edge.
+    }
+    let k = best?;
+    // The grey just either side of this edge sets its level.
     let (a, b) = (k.saturating_sub(3), (k + 5).min(g.len()));
     let dark = g[a..=k].iter().copied().fold(f64::INFINITY, f64::min);
     let bright = g[k + 1..b]
@@ -456,10 +477,23 @@ fn find_edge(
     if bright - dark < 0.5 * min_contrast {
         return None;
     }
-    match crossing(0.5 * (dark + bright), k.saturating_sub(1), k + 2) {
-        Some((_, t2)) => Some(t2),
-        None => Some(t),
+    let level = 0.5 * (dark + bright);
+    // Bilinear samples at k - 1 .. k + 2 (offsets from px, pixels).
+    let t0 = (k as i64 - m - 1) as f64;
+    let mut fine = [0.0; 4];
+    for (j, v) in fine.iter_mut().enumerate() {
+        *v = grey_at(frame, px + normal * (t0 + j as f64))?;
     }
+    let mut found: Option<f64> = None;
+    for j in 0..3 {
+        if fine[j] < level && fine[j + 1] >= level {
+            let t = t0 + j as f64 + (level - fine[j]) / (fine[j + 1] - fine[j]);
+            if found.is_none_or(|f: f64| (t - (t0 + 1.5)).abs() < (f - (t0 + 1.5)).abs()) {
+                found = Some(t);
+            }
+        }
+    }
+    found
 }
 
 /// Solves the symmetric positive system `a·x = b` (6×6) by Gaussian elimination with
@@ -563,7 +597,10 @@ pub fn fit(
         }
         found.sort_by(f64::total_cmp);
         let sigma = (1.4826 * found[found.len() / 2]).clamp(0.3, search);
-        let c = 4.685 * sigma;
+        // Tukey's constant, at least 4 px: the many samples that already sit on their
+        // edges must not make the few that carry a direction's error (the tire sides for
+        // Y and yaw) look like outliers.
+        let c = (4.685 * sigma).max(4.0);
         let mut a = [[0.0; 6]; 6];
         let mut b = [0.0; 6];
         for (r, jac) in &rows {
@@ -589,9 +626,16 @@ pub fn fit(
             *v += d.clamp(-20.0, 20.0);
         }
         iterations += 1;
-        search = (3.0 * sigma + 2.0).clamp(3.0, search);
+        // Shrink the search only once nearly every sample finds its edge: a side whose
+        // edge lies beyond the range finds nothing, and the rest would fit without it.
+        let found_fraction = found.len() as f64 / rows.len().max(1) as f64;
+        if found_fraction > 0.9 {
+            search = (4.0 * sigma + 3.0).clamp(4.0_f64.min(search), search);
+        }
+        // Converged once a step moves the pose by less than a hundredth of a millimetre
+        // and of a degree.
         let small =
-            dq[..3].iter().all(|d| d.abs() < 2e-3) && dq[3..].iter().all(|d| d.abs() < 1e-3);
+            dq[..3].iter().all(|d| d.abs() < 1e-2) && dq[3..].iter().all(|d| d.abs() < 1e-2);
         if small {
             break;
         }

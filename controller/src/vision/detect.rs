@@ -44,6 +44,9 @@ pub struct TireDetector {
     /// Pseudo-tires of the last frame's large blobs that are no tire (two tires
     /// overlapping), by [`tires::two_means`].
     pieces: Vec<TireBlob>,
+    /// The last frame's blobs that may hold two tires, split into [`Self::pieces`] on
+    /// demand.
+    piece_comps: Vec<(usize, tires::Component)>,
 }
 
 impl TireDetector {
@@ -64,6 +67,7 @@ impl TireDetector {
             parent: Vec::new(),
             row: Vec::new(),
             pieces: Vec::new(),
+            piece_comps: Vec::new(),
         })
     }
 
@@ -164,6 +168,7 @@ impl TireDetector {
             }
         }
         self.pieces.clear();
+        self.piece_comps.clear();
         if accepted.len() < 4 {
             let replaced = self.split_merged(frame, &comps, &levels, threshold, &mut accepted);
             // What is left of the large blobs: pieces for the cold start's hypotheses.
@@ -178,9 +183,7 @@ impl TireDetector {
                 if matches!(why, Some("too small" | "smaller than a tire")) {
                     continue;
                 }
-                if let Some(p) = tires::two_means(c, k as u32 + 1, &self.labels, w, s) {
-                    self.pieces.extend(p);
-                }
+                self.piece_comps.push((k, *c));
             }
         }
         let mut blobs: Vec<TireBlob> = accepted.into_iter().map(|(_, b)| b).collect();
@@ -208,7 +211,13 @@ impl TireDetector {
 
     /// Pseudo-tires from the last frame's blobs that hold two overlapping tires (empty
     /// when four tires stood apart).
-    pub fn pieces(&self) -> &[TireBlob] {
+    pub fn pieces(&mut self) -> &[TireBlob] {
+        let (w, s) = (self.grid.width, self.grid.scale);
+        for (k, c) in std::mem::take(&mut self.piece_comps) {
+            if let Some(p) = tires::two_means(&c, k as u32 + 1, &self.labels, w, s) {
+                self.pieces.extend(p);
+            }
+        }
         &self.pieces
     }
 
