@@ -41,9 +41,14 @@ pub const POLISH_SEARCH_PX: f64 = 6.0;
 /// centroids of overlapping tires can be off by a third of a tire).
 pub const HYPOTHESIS_SEARCH_PX: f64 = 24.0;
 
-/// Largest |roll| returned, degrees: beyond it the half-turn symmetric outline of the
-/// tires cannot tell a camera below the gear's plane from one above it.
-pub const MAX_ROLL_DEG: f64 = 80.0;
+/// Least angle between the line of sight and the gear's plane for a pose found from
+/// scratch, degrees. The tires' outline is symmetric under a half turn about x2, so a
+/// cold start reports the twin seen from below the plane ([`fit::seen_from_below`]): right
+/// for the testbed, which sees the gear from below at 2-27° over its motion range (15.5°
+/// at rest), and ambiguous only near edge-on. A gear tilted until the camera sees it from
+/// above (pitch beyond about +16° at rest) is reported as its twin from scratch; tracking
+/// keeps the twin nearer its prior.
+pub const MIN_VIEW_ELEVATION_DEG: f64 = 1.0;
 
 /// Most labellings tried in a cold start.
 pub const MAX_HYPOTHESES: usize = 6;
@@ -185,6 +190,15 @@ fn sweep_hypotheses(
     out
 }
 
+/// True when two poses are one (within 1 mm and 0.3°), or one is the other's half-turn
+/// twin.
+fn same_pose(a: &GearPose, b: &GearPose) -> bool {
+    [*a, fit::twin(a)].iter().any(|q| {
+        let (dp, da) = q.error_to(b);
+        dp < 1.0 && da < 0.3
+    })
+}
+
 /// How the pose was found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -320,15 +334,34 @@ impl Locator {
         )
     }
 
-    /// A located pose from an accepted fit.
+    /// A located pose from an accepted fit. The tire-only model cannot tell a pose from
+    /// its half-turn twin ([`fit::twin`]): with a prior, the one nearer it is kept (a
+    /// tracked gear may tilt until the camera sees it from above); without, the one seen
+    /// from below ([`fit::seen_from_below`]).
     fn located(
         &self,
-        fit: PoseFit,
+        mut fit: PoseFit,
+        prior: Option<&GearPose>,
         method: Method,
         detection: Option<Detection>,
         solution: Option<PoseSolution>,
         refine_passes: u32,
     ) -> Result<Location> {
+        fit.pose = match prior {
+            Some(p) => {
+                let other = fit::twin(&fit.pose);
+                let far = |q: &GearPose| {
+                    let (dp, da) = q.error_to(p);
+                    dp + 10.0 * da
+                };
+                if far(&other) < far(&fit.pose) {
+                    other
+                } else {
+                    fit.pose
+                }
+            }
+            None => fit::seen_from_below(&fit.pose),
+        };
         Ok(Location {
             pose: fit.pose,
             keypoints_px: pose::refine::projected_keypoints(&self.camera, &self.gear, &fit.pose)?,
@@ -340,15 +373,16 @@ impl Locator {
         })
     }
 
-    /// Why a fitted pose is not returned, or `None`: the fit's own verdict, and a gear
-    /// seen nearly edge-on (|roll| over [`MAX_ROLL_DEG`]), where the outline cannot tell
-    /// whether the camera is above or below its plane (the model's half-turn symmetry).
-    fn refusal(fit: &PoseFit) -> Option<String> {
-        if fit.pose.roll_deg.abs() > MAX_ROLL_DEG {
+    /// Why a fitted pose is not returned, or `None`: the fit's own verdict, and, from
+    /// scratch (`tracking` false), a gear's plane seen within [`MIN_VIEW_ELEVATION_DEG`]
+    /// of edge-on, where the half-turn symmetric outline cannot tell a camera below the
+    /// plane from one above it (tracking keeps the twin nearer its prior).
+    fn refusal(fit: &PoseFit, tracking: bool) -> Option<String> {
+        let seen = fit::view_elevation_deg(&fit.pose).abs();
+        if !tracking && seen < MIN_VIEW_ELEVATION_DEG {
             return Some(format!(
-                "roll {:.1}°: the gear is seen nearly edge-on, from above or below its plane \
-                 alike",
-                fit.pose.roll_deg
+                "the gear's plane is seen at {seen:.1}° (need {MIN_VIEW_ELEVATION_DEG}° from \
+                 scratch): edge-on, from below or above alike"
             ));
         }
         fit.rejection()
@@ -369,8 +403,8 @@ impl Locator {
         }
         if let Some(prior) = hints.prior {
             let f = self.outline_fit(frame, prior, TRACK_SEARCH_PX, hints.occluders)?;
-            if Self::refusal(&f).is_none() {
-                return self.located(f, Method::Tracked, None, None, 0);
+            if Self::refusal(&f, true).is_none() {
+                return self.located(f, Some(prior), Method::Tracked, None, None, 0);
             }
         }
         let (blobs, threshold) = self.detector.candidates_masked(frame, hints.occluders)?;
@@ -390,10 +424,11 @@ impl Locator {
             Ok((detection, solution, passes)) => {
                 let f =
                     self.outline_fit(frame, &solution.pose, POLISH_SEARCH_PX, hints.occluders)?;
-                match Self::refusal(&f) {
+                match Self::refusal(&f, hints.prior.or(hints.previous).is_some()) {
                     None => {
                         return self.located(
                             f,
+                            hints.prior.or(hints.previous),
                             Method::Blobs,
                             Some(detection),
                             Some(solution),
@@ -439,13 +474,10 @@ impl Locator {
             let Ok(f) = self.outline_fit(frame, &start, HYPOTHESIS_SEARCH_PX, occluders) else {
                 continue;
             };
-            if Self::refusal(&f).is_some() {
+            if Self::refusal(&f, false).is_some() {
                 continue;
             }
-            if !explained.iter().any(|(g, _)| {
-                let (dp, da) = g.pose.error_to(&f.pose);
-                dp < 1.0 && da < 0.3
-            }) {
+            if !explained.iter().any(|(g, _)| same_pose(&g.pose, &f.pose)) {
                 explained.push((f, None));
             }
             if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
@@ -474,13 +506,10 @@ impl Locator {
                 else {
                     continue;
                 };
-                if Self::refusal(&f).is_some() {
+                if Self::refusal(&f, false).is_some() {
                     continue;
                 }
-                if explained.iter().any(|(g, _)| {
-                    let (dp, da) = g.pose.error_to(&f.pose);
-                    dp < 1.0 && da < 0.3
-                }) {
+                if explained.iter().any(|(g, _)| same_pose(&g.pose, &f.pose)) {
                     continue;
                 }
                 explained.push((
@@ -505,7 +534,7 @@ impl Locator {
         let Some((best, detection)) = it.next() else {
             return Err(None);
         };
-        if let Some((second, _)) = it.next()
+        if let Some((second, _)) = it.find(|(f, _)| !same_pose(&f.pose, &best.pose))
             && score(&second) > score(&best) - 0.03
         {
             let (dp, da) = best.pose.error_to(&second.pose);
@@ -516,7 +545,7 @@ impl Locator {
                 100.0 * second.inlier_fraction()
             ))));
         }
-        self.located(best, Method::Hypotheses, detection, None, 0)
+        self.located(best, None, Method::Hypotheses, detection, None, 0)
             .map_err(Some)
     }
 

@@ -366,3 +366,45 @@ fn a_wall_over_half_the_rear_tires_is_masked_or_refused_never_misread() {
         Err(e) => assert!(!e.to_string().is_empty()),
     }
 }
+
+#[test]
+fn a_gear_seen_from_above_keeps_its_labels_when_tracked() {
+    // Pitched 20°, the gear's plane is seen from above (at rest the camera sees it from
+    // 15.5° below). The tire-only outline cannot tell the pose from its half-turn twin:
+    // tracking keeps the one nearer its prior; from scratch the one seen from below.
+    let mut loc = locator();
+    let truth = GearPose {
+        position_mm: DVec3::new(400.0, 0.0, -111.2),
+        pitch_deg: 20.0,
+        ..GearPose::default()
+    };
+    assert!(controller::pose::fit::view_elevation_deg(&truth) < 0.0);
+    let img = SyntheticFrame::default()
+        .draw(loc.camera(), loc.gear(), &truth)
+        .expect("draws");
+    let frame = Frame::from_rgba(&img);
+    let prior = GearPose {
+        position_mm: truth.position_mm + DVec3::new(2.0, 1.0, -1.0),
+        pitch_deg: 19.0,
+        ..truth
+    };
+    let tracked = loc
+        .locate_with(
+            &frame,
+            &Hints {
+                prior: Some(&prior),
+                ..Hints::default()
+            },
+        )
+        .expect("tracked");
+    let (dp, da) = tracked.pose().error_to(&truth);
+    assert!(dp < 1.5 && da < 0.5, "tracked: {dp} mm {da}°");
+    if let Ok(cold) = loc.locate(&frame, None) {
+        let twin = controller::pose::fit::twin(&truth);
+        let (dp, da) = cold.pose().error_to(&twin);
+        assert!(
+            dp < 1.5 && da < 0.5,
+            "from scratch, not the twin: {dp} mm {da}°"
+        );
+    }
+}

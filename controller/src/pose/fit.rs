@@ -47,6 +47,38 @@ pub const MAX_STD_MM: f64 = 0.5;
 /// Largest standard deviation of an angle, degrees: a third of the paper's 0.5°.
 pub const MAX_STD_DEG: f64 = 0.17;
 
+/// The pose's twin under the tire-only model's symmetry: a half turn about x2 (front
+/// pair and rear pair swap sides; O2 lies on the axis) gives the same four tires, so R
+/// and R·Rx(180°) explain a frame alike.
+pub fn twin(pose: &GearPose) -> GearPose {
+    GearPose {
+        roll_deg: (pose.roll_deg + 360.0).rem_euclid(360.0) - 180.0,
+        ..*pose
+    }
+}
+
+/// The pose, or its [`twin`], with the camera (O1's origin) on the gear's +z2 side:
+/// below its plane, as the testbed is built and as the paper's labels assume.
+pub fn seen_from_below(pose: &GearPose) -> GearPose {
+    if (-pose.position_mm).dot(pose.gear_to_nav().z_axis) < 0.0 {
+        twin(pose)
+    } else {
+        *pose
+    }
+}
+
+/// The angle between the line of sight to O2 and the gear's plane, degrees (90: seen
+/// face-on; 0: edge-on; negative: from above)., degrees (90: seen
+/// face-on from below; 0: edge-on).
+pub fn view_elevation_deg(pose: &GearPose) -> f64 {
+    let to_camera = (-pose.position_mm).normalize_or_zero();
+    to_camera
+        .dot(pose.gear_to_nav().z_axis)
+        .clamp(-1.0, 1.0)
+        .asin()
+        .to_degrees()
+}
+
 /// Search settings of [`fit`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitOptions {
@@ -685,13 +717,7 @@ pub fn fit(
         e[j] = 1.0;
         solve6(a, e).map_or(f64::INFINITY, |x| (var * x[j]).max(0.0).sqrt())
     });
-    // The tire-only model is symmetric under a half turn about x2 (front pair and rear
-    // pair swap sides, O2 on the axis): roll φ2 and φ2 ± 180° give the same outlines.
-    // Report the one seen from below the gear's plane, as the camera sees it.
-    let mut pose = pose_of(&q);
-    if pose.roll_deg.abs() > 90.0 {
-        pose.roll_deg = (pose.roll_deg + 360.0).rem_euclid(360.0) - 180.0;
-    }
+    let pose = pose_of(&q);
     Ok(PoseFit {
         pose,
         rms_px: rms,
