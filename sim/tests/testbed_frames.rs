@@ -444,3 +444,84 @@ fn dataset_into_an_unwritable_folder_is_refused() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_chaser_partly_over_the_rear_tires_is_masked_from_its_encoders() {
+    // The chaser raised until its mechanism hides a quarter to three fifths of each rear
+    // tire in the rendered frame. The controller's mask of its own body (from its pose
+    // and the mechanism's top edge F) lets the outline fit use the visible part: located
+    // within the paper's 1.5 mm and 0.5°, from scratch and tracking. Without the mask: a
+    // right pose or a refusal, never a wrong pose.
+    use controller::docking::own_body_occluder;
+    use controller::guidance::ChaserPose;
+    use controller::locate::Hints;
+    let s = scene("z-motion.json");
+    let c = s.chaser.as_ref().expect("chaser");
+    let rest = s.target.as_ref().expect("target").rest_pose();
+    let mut src = source(&s);
+    let view = View::camera(&s.camera);
+    let rear = |img: &RgbaImage| {
+        let mut n = [0usize; 2];
+        for p in img.pixels() {
+            match tire_id_of(p) {
+                Some(2) => n[0] += 1,
+                Some(3) => n[1] += 1,
+                _ => {}
+            }
+        }
+        n
+    };
+    let full = c.mechanism.h_ct_mm + c.mechanism.h_c_mm - c.mechanism.h_t_mm;
+    let mut found = None;
+    for k in 0..60 {
+        let up = full - 10.0 - k as f64;
+        let o3 = chaser_home_o3(c) - DVec3::Z * up;
+        let tb = placed(&s, &rest, Some(o3));
+        let seen = rear(&src.label_pass(&tb, &view, true).expect("pass"));
+        let all = rear(&src.label_pass(&tb, &view, false).expect("pass"));
+        let hidden = |i: usize| 1.0 - seen[i] as f64 / all[i].max(1) as f64;
+        if (0.25..0.6).contains(&hidden(0)) && (0.25..0.6).contains(&hidden(1)) {
+            eprintln!(
+                "raised {up:.0} mm: rear tires {:.2} / {:.2} hidden",
+                hidden(0),
+                hidden(1)
+            );
+            found = Some((tb, o3));
+            break;
+        }
+    }
+    let (tb, o3) = found.expect("a height that hides part of each rear tire");
+    let img = src.frame(&tb, 3).expect("frame");
+    let frame = Frame::from_rgba(&img);
+    let truth = tb.gear_pose();
+    let own = ChaserPose {
+        position_mm: o3,
+        ..ChaserPose::default()
+    };
+    let mask = own_body_occluder(&s.camera, &c.mechanism.to_guidance(), &own).expect("F in view");
+    let mut loc = locator(&s);
+    for prior in [None, Some(&truth)] {
+        let hints = Hints {
+            prior,
+            occluders: std::slice::from_ref(&mask),
+            ..Hints::default()
+        };
+        let got = loc
+            .locate_with(&frame, &hints)
+            .unwrap_or_else(|e| panic!("masked (prior {}): {e}", prior.is_some()));
+        let (dp, da) = got.pose().error_to(&truth);
+        eprintln!("masked, {:?}: {dp:.3} mm, {da:.3}°", got.method);
+        assert!(dp < 1.5 && da < 0.5, "{dp} mm, {da}°");
+    }
+    match loc.locate(&frame, None) {
+        Ok(got) => {
+            let (dp, da) = got.pose().error_to(&truth);
+            eprintln!("unmasked: {dp:.3} mm, {da:.3}°");
+            assert!(
+                dp < 1.5 && da < 0.5,
+                "a wrong pose without the mask: {dp} mm, {da}°"
+            );
+        }
+        Err(e) => eprintln!("unmasked: refused: {e}"),
+    }
+}
