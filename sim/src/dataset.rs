@@ -49,8 +49,9 @@ use serde_json::{Value, json};
 
 use crate::check::chaser_home_o3;
 use crate::frames::{FrameSource, ViewKind};
+use crate::render::raycast::{Solid, nearest};
 use crate::render::testbed::tire_id_of;
-use crate::render::{RenderError, TestbedStyle, View};
+use crate::render::{CameraEffects, RenderError, TestbedStyle, View};
 use crate::scene::Scene;
 use crate::world::testbed::{Testbed, TestbedError};
 
@@ -85,7 +86,13 @@ pub struct DatasetOptions {
     pub occluded_fraction: f64,
     /// Show a progress bar (on a terminal only).
     pub progress: bool,
+    /// BOP split folder the scene goes in (`DIR/SPLIT/000000/`); [`DEFAULT_SPLIT`].
+    pub split: String,
 }
+
+/// The split a dataset goes in unless `--split` names another: BOP's name for
+/// physically-based synthetic training images.
+pub const DEFAULT_SPLIT: &str = "train_pbr";
 
 /// What a run produced.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -191,6 +198,21 @@ pub fn encode_png(img: &RgbaImage) -> Result<Vec<u8>, image::ImageError> {
     Ok(out)
 }
 
+/// Encodes a grey image (8 or 16 bit, native-endian samples) as PNG (fast compression).
+fn encode_grey_png(
+    bytes: &[u8],
+    w: u32,
+    h: u32,
+    colour: image::ExtendedColorType,
+) -> Result<Vec<u8>, image::ImageError> {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut out = Vec::new();
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
+        .write_image(bytes, w, h, colour)?;
+    Ok(out)
+}
+
 /// Writes `img` atomically as `format` (PNG, or JPEG at quality 95; RGB either way).
 pub fn write_image_atomic(
     path: &Path,
@@ -229,55 +251,153 @@ pub struct FrameLabels {
     /// Keypoints (x, y, visibility 0/1/2) in [`KEYPOINT_NAMES`] order; continuous pixel
     /// coordinates (top-left corner (0, 0), pixel centres at +0.5).
     pub keypoints: [(f64, f64, u8); 7],
-    /// Tire pixels with nothing in front (label pass without the other bodies), per tire.
+    /// Tire pixels in the image with nothing in front (label pass without the other
+    /// bodies), per tire.
     pub px_all: [u64; 4],
+    /// Tire pixels of BOP's enlarged canvas (3W × 3H, the image in its middle) outside the
+    /// image: the silhouette's truncated part.
+    pub px_outside: u64,
     /// Tire pixels seen in the frame, per tire.
     pub px_visib: [u64; 4],
-    /// Bounding box (x, y, w, h) of all tire pixels unoccluded, or `[-1; 4]` when none.
+    /// BOP `bbox_obj`: (x, y, w, h) of the whole silhouette on the enlarged canvas, not
+    /// clipped, w = x_max − x_min (BOP's `calc_2d_bbox`); `[-1; 4]` when nothing is seen.
     pub bbox_obj: [i64; 4],
-    /// Bounding box of the visible tire pixels, or `[-1; 4]` when none.
+    /// BOP `bbox_visib`, the visible pixels' box in the same convention, or `[-1; 4]`.
     pub bbox_visib: [i64; 4],
+    /// COCO `bbox`: the visible pixels' box with COCO's width (x_max − x_min + 1: the
+    /// pixels' extent), or `[-1; 4]` when nothing is seen.
+    pub coco_bbox: [i64; 4],
     /// Whether the chaser was raised to occlude.
     pub occluder: bool,
 }
 
-/// Counts and bounding box of tire pixels in a label pass.
-fn count_tires(img: &RgbaImage) -> ([u64; 4], [i64; 4]) {
-    let mut n = [0u64; 4];
-    let (mut x0, mut y0, mut x1, mut y1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
-    for (x, y, px) in img.enumerate_pixels() {
-        if let Some(k) = tire_id_of(px) {
-            n[k] += 1;
-            let (x, y) = (i64::from(x), i64::from(y));
-            x0 = x0.min(x);
-            y0 = y0.min(y);
-            x1 = x1.max(x);
-            y1 = y1.max(y);
-        }
-    }
-    let bbox = if x1 >= x0 {
-        [x0, y0, x1 - x0 + 1, y1 - y0 + 1]
-    } else {
-        [-1; 4]
-    };
-    (n, bbox)
+/// Pixel extent (x0, y0, x1, y1), inclusive.
+type Extent = Option<(i64, i64, i64, i64)>;
+
+fn extend(e: Extent, x: i64, y: i64) -> Extent {
+    Some(match e {
+        None => (x, y, x, y),
+        Some((x0, y0, x1, y1)) => (x0.min(x), y0.min(y), x1.max(x), y1.max(y)),
+    })
 }
 
-/// The frame's labels from the testbed's true gear pose and the two label passes.
+fn union(a: Extent, b: Extent) -> Extent {
+    match (a, b) {
+        (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.min(b.1), a.2.max(b.2), a.3.max(b.3))),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+/// BOP's box (w = max − min) of an extent, or `[-1; 4]`.
+fn bop_box(e: Extent) -> [i64; 4] {
+    e.map_or([-1; 4], |(x0, y0, x1, y1)| [x0, y0, x1 - x0, y1 - y0])
+}
+
+/// A label pass as per-pixel tire ids (row-major; `None`: no tire, or an anti-aliased
+/// edge pixel).
+pub fn tire_ids(img: &RgbaImage) -> Vec<Option<u8>> {
+    img.pixels()
+        .map(|p| tire_id_of(p).map(|k| k as u8))
+        .collect()
+}
+
+/// Counts and extent of tire pixels in a label pass's ids.
+fn count_tires(ids: &[Option<u8>], w: u32) -> ([u64; 4], Extent) {
+    let mut n = [0u64; 4];
+    let mut e = None;
+    for (i, id) in ids.iter().enumerate() {
+        if let Some(k) = id {
+            n[usize::from(*k)] += 1;
+            e = extend(e, (i % w as usize) as i64, (i / w as usize) as i64);
+        }
+    }
+    (n, e)
+}
+
+/// The ray (camera frame, z = 1) through the point (u, v) of the image (continuous pixel
+/// coordinates) under `camera`'s lens model, if its undistortion converges.
+fn pixel_ray(camera: &Camera, u: f64, v: f64) -> Option<DVec3> {
+    let pd = DVec2::new(
+        (u - camera.cx_px) / camera.fx_px,
+        (v - camera.cy_px) / camera.fy_px,
+    );
+    let pu = camera.distortion.undistort(pd)?;
+    pu.is_finite().then(|| DVec3::new(pu.x, pu.y, 1.0))
+}
+
+/// The tires' silhouette on BOP's enlarged canvas outside the image: its pixel count and
+/// extent. Searched only when the box of the projected tire rims (and the in-image
+/// silhouette `inside`) reaches the image's border, over that box; a canvas pixel counts
+/// when the ray through its centre (the lens model extrapolated) meets a tire.
+fn outside_silhouette(camera: &Camera, solids: &[Solid], inside: Extent) -> (u64, Extent) {
+    let (w, h) = (i64::from(camera.width_px), i64::from(camera.height_px));
+    let tires: Vec<Solid> = solids
+        .iter()
+        .filter(|s| s.tire.is_some())
+        .copied()
+        .collect();
+    let mut region = inside;
+    for s in &tires {
+        for i in 0..64 {
+            let (sn, cs) = (std::f64::consts::TAU * f64::from(i) / 64.0).sin_cos();
+            for y in [-0.5, 0.5] {
+                let p = s.model.transform_point3(DVec3::new(cs, y, sn));
+                if let Ok(px) = camera.project_cam(p)
+                    && px.is_finite()
+                {
+                    region = extend(region, px.x.floor() as i64, px.y.floor() as i64);
+                }
+            }
+        }
+    }
+    let Some((rx0, ry0, rx1, ry1)) = region else {
+        return (0, None);
+    };
+    if rx0 > 1 && ry0 > 1 && rx1 < w - 2 && ry1 < h - 2 {
+        return (0, None);
+    }
+    let (rx0, ry0) = ((rx0 - 2).max(-w), (ry0 - 2).max(-h));
+    let (rx1, ry1) = ((rx1 + 2).min(2 * w - 1), (ry1 + 2).min(2 * h - 1));
+    let mut n = 0;
+    let mut e = None;
+    for y in ry0..=ry1 {
+        for x in rx0..=rx1 {
+            if (0..w).contains(&x) && (0..h).contains(&y) {
+                continue;
+            }
+            let Some(dir) = pixel_ray(camera, x as f64 + 0.5, y as f64 + 0.5) else {
+                continue;
+            };
+            if nearest(&tires, dir).is_some() {
+                n += 1;
+                e = extend(e, x, y);
+            }
+        }
+    }
+    (n, e)
+}
+
+/// The frame's labels from the testbed's true gear pose, the two label passes' tire ids
+/// and the pass's solids (for the silhouette outside the image).
+#[allow(clippy::too_many_arguments)]
 pub fn label_frame(
     camera: &Camera,
     gear: &GearGeometry,
     pose: &GearPose,
-    visible_pass: &RgbaImage,
-    unoccluded_pass: &RgbaImage,
+    visible_ids: &[Option<u8>],
+    unoccluded_ids: &[Option<u8>],
+    solids: &[Solid],
     occluder: bool,
 ) -> FrameLabels {
     let n2c = camera.nav_to_cam();
     let r = n2c * pose.gear_to_nav();
     let t = n2c * pose.position_mm;
-    let (px_visib, bbox_visib) = count_tires(visible_pass);
-    let (px_all, bbox_obj) = count_tires(unoccluded_pass);
     let (w, h) = (camera.width_px, camera.height_px);
+    let (px_visib, visib_extent) = count_tires(visible_ids, w);
+    let (px_all, all_extent) = count_tires(unoccluded_ids, w);
+    let (px_outside, outside_extent) = outside_silhouette(camera, solids, all_extent);
+    let seen_any = px_visib.iter().sum::<u64>() > 0;
     let inside = |p: DVec2| {
         p.is_finite() && p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) && p.y < f64::from(h)
     };
@@ -289,7 +409,7 @@ pub fn label_frame(
     // A tire is seen when its own pixels cover its centre's projection.
     let tire_seen: [bool; 4] = std::array::from_fn(|k| {
         let c = project(gear.tire_centres()[k]);
-        inside(c) && tire_id_of(visible_pass.get_pixel(c.x as u32, c.y as u32)) == Some(k)
+        inside(c) && visible_ids[c.y as usize * w as usize + c.x as usize] == Some(k as u8)
     });
     // A keypoint: 0 outside the image, 2 when its tires (both front ones for A) are
     // seen, else 1.
@@ -322,6 +442,17 @@ pub fn label_frame(
         seen(project(centres[c]), &[c]),
     ];
     let rows = r.transpose();
+    let (bbox_obj, bbox_visib) = if seen_any {
+        (
+            bop_box(union(all_extent, outside_extent)),
+            bop_box(visib_extent),
+        )
+    } else {
+        ([-1; 4], [-1; 4])
+    };
+    let coco_bbox = visib_extent.map_or([-1; 4], |(x0, y0, x1, y1)| {
+        [x0, y0, x1 - x0 + 1, y1 - y0 + 1]
+    });
     FrameLabels {
         gear: *pose,
         cam_r_m2c: [
@@ -338,11 +469,96 @@ pub fn label_frame(
         cam_t_m2c: t.to_array(),
         keypoints,
         px_all,
+        px_outside,
         px_visib,
         bbox_obj,
         bbox_visib,
+        coco_bbox,
         occluder,
     }
+}
+
+/// BOP depth images' scale: a depth PNG value times this is mm (0.1 mm steps, 6.5 m
+/// range).
+pub const DEPTH_SCALE: f64 = 0.1;
+
+/// The frame's depth image (row-major, PNG value × [`DEPTH_SCALE`] = z in mm): at every
+/// pixel of the gear's unoccluded silhouette (`unoccluded_ids`), the depth of the nearest
+/// surface the ray through the pixel's centre meets (the tire where it is seen, the
+/// occluding body where one hides it), computed exactly from the label pass's solids;
+/// 0 elsewhere (and where a depth exceeds the 16-bit range).
+pub fn depth_image(
+    camera: &Camera,
+    solids: &[Solid],
+    visible_ids: &[Option<u8>],
+    unoccluded_ids: &[Option<u8>],
+) -> Vec<u16> {
+    let w = camera.width_px as usize;
+    let tires: Vec<Solid> = solids
+        .iter()
+        .filter(|s| s.tire.is_some())
+        .copied()
+        .collect();
+    let mut out = vec![0u16; unoccluded_ids.len()];
+    for (i, (all, vis)) in unoccluded_ids.iter().zip(visible_ids).enumerate() {
+        if all.is_none() {
+            continue;
+        }
+        let list = if vis.is_some() { &tires } else { solids };
+        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        // The ray through the pixel's centre. The (distorted) label pixel shows the ideal
+        // pinhole pixel that contains that ray's point, which MSAA counted covered when
+        // all its samples are: where the ray itself just misses (an edge through the
+        // pixel's corner), the ray through that ideal pixel's centre, inside the convex
+        // tire all its samples lie in.
+        let Some(ray) = pixel_ray(camera, x + 0.5, y + 0.5) else {
+            continue;
+        };
+        let z = nearest(list, ray)
+            .or_else(|| {
+                let (u, v) = (
+                    (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
+                    (camera.fy_px * ray.y + camera.cy_px).floor() + 0.5,
+                );
+                let pinhole = DVec3::new(
+                    (u - camera.cx_px) / camera.fx_px,
+                    (v - camera.cy_px) / camera.fy_px,
+                    1.0,
+                );
+                nearest(list, pinhole)
+            })
+            .map(|(z, _)| z);
+        if let Some(z) = z {
+            let q = (z / DEPTH_SCALE).round();
+            if q >= 1.0 && q <= f64::from(u16::MAX) {
+                out[i] = q as u16;
+            }
+        }
+    }
+    out
+}
+
+/// pycocotools' uncompressed RLE of a mask (row-major `w × h`): run lengths in
+/// column-major (Fortran) order, starting with a run of zeros (0 when the first pixel is
+/// set); `{"counts": [...], "size": [h, w]}`.
+pub fn coco_rle(mask: impl Fn(usize) -> bool, w: u32, h: u32) -> Value {
+    let (w, h) = (w as usize, h as usize);
+    let mut counts: Vec<u64> = Vec::new();
+    let mut current = false;
+    let mut run = 0u64;
+    for x in 0..w {
+        for y in 0..h {
+            let m = mask(y * w + x);
+            if m != current {
+                counts.push(run);
+                run = 0;
+                current = m;
+            }
+            run += 1;
+        }
+    }
+    counts.push(run);
+    json!({ "counts": counts, "size": [h, w] })
 }
 
 /// The random poses and looks of frame `k`.
@@ -353,6 +569,21 @@ struct FrameDraw {
     style: TestbedStyle,
     pixel_sigma: f64,
     noise_seed: u64,
+}
+
+impl FrameDraw {
+    /// What was drawn for the frame's look (`scene_camera.json`'s `docksim_render`).
+    fn meta(&self, base: &CameraEffects) -> Value {
+        json!({
+            "light_dir_nav": self.style.light_dir_nav.to_array(),
+            "ambient": self.style.ambient,
+            "diffuse": self.style.diffuse,
+            "pixel_sigma": base.pixel_sigma + self.pixel_sigma,
+            "pixel_sigma_drawn": self.pixel_sigma,
+            "noise_seed": self.noise_seed,
+            "chaser_raised": self.chaser_o3.is_some(),
+        })
+    }
 }
 
 fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
@@ -412,6 +643,27 @@ fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
     }
 }
 
+/// Frame `k`'s two label passes (visible, unoccluded) as `generate` renders them, for
+/// checking a dataset's masks.
+pub fn frame_label_passes(
+    scene: &Scene,
+    opts: &DatasetOptions,
+    k: u32,
+) -> Result<(RgbaImage, RgbaImage), DatasetError> {
+    let mut source = FrameSource::new(scene, ViewKind::Camera)?;
+    let view = View::camera(&scene.camera);
+    let d = draw_frame(scene, opts, k);
+    let tb = Testbed::new_posed(
+        scene,
+        Some(&d.gear),
+        d.chaser_o3.map(|o| (o, DMat3::IDENTITY)),
+    )?;
+    Ok((
+        source.label_pass(&tb, &view, true)?,
+        source.label_pass(&tb, &view, false)?,
+    ))
+}
+
 /// Most frames in one dataset (`--frames`).
 pub const MAX_FRAMES: u32 = 1_000_000;
 
@@ -434,6 +686,8 @@ pub struct DatasetManifest {
     pub randomize_noise: bool,
     /// `--occluded-fraction`.
     pub occluded_fraction: f64,
+    /// `--split`.
+    pub split: String,
 }
 
 /// The manifest's file name.
@@ -443,8 +697,8 @@ pub const MANIFEST: &str = "dataset.json";
 /// appended in one write once the frame's PNG is in place.
 pub const LABEL_LINES: &str = "labels.jsonl";
 
-/// Longest label line read back, bytes (a line is about 1.5 KB).
-const MAX_LABEL_LINE_BYTES: u64 = 16 << 10;
+/// Longest label line read back, bytes (a line is 2-40 KB, most of it the RLE mask).
+const MAX_LABEL_LINE_BYTES: u64 = 1 << 20;
 
 /// Whether `out` can take the dataset `m`: `Ok(false)` for a new (or empty) folder,
 /// `Ok(true)` for this same dataset to resume, `Err(why)` for anything else.
@@ -487,6 +741,13 @@ fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, String> {
             mpath.display()
         )
     })?;
+    if old != *m && old.split != m.split {
+        return Err(format!(
+            "holds another dataset (split {}); this one is split {}: use another --out",
+            crate::scene::printable(&old.split),
+            crate::scene::printable(&m.split)
+        ));
+    }
     if old != *m {
         return Err(format!(
             "holds another dataset (scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}); \
@@ -515,7 +776,7 @@ fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, String> {
 /// skipped (that frame is made again).
 fn read_label_lines(
     path: &Path,
-    rgb_dir: &Path,
+    scene_dir: &Path,
     frames: u32,
 ) -> Result<BTreeMap<u32, Value>, DatasetError> {
     let mut out = BTreeMap::new();
@@ -552,7 +813,7 @@ fn read_label_lines(
                 ),
             ));
         }
-        if rgb_dir.join(frame_file(k)).is_file() {
+        if frame_paths(scene_dir, k).iter().all(|p| p.is_file()) {
             out.entry(k).or_insert(v);
         }
     }
@@ -562,6 +823,66 @@ fn read_label_lines(
 /// Frame `k`'s PNG, in `000000/rgb/`.
 fn frame_file(k: u32) -> String {
     format!("{k:06}.png")
+}
+
+/// The image folders of a scene, in [`frame_paths`] order.
+const IMAGE_DIRS: [&str; 4] = ["rgb", "depth", "mask", "mask_visib"];
+
+/// Frame `k`'s files: rgb, depth, then the mask and visible mask of its one object
+/// instance (gt id 0, BOP's `{im_id:06d}_{gt_id:06d}.png`).
+fn frame_paths(scene_dir: &Path, k: u32) -> [PathBuf; 4] {
+    [
+        scene_dir.join("rgb").join(frame_file(k)),
+        scene_dir.join("depth").join(frame_file(k)),
+        scene_dir.join("mask").join(format!("{k:06}_000000.png")),
+        scene_dir
+            .join("mask_visib")
+            .join(format!("{k:06}_000000.png")),
+    ]
+}
+
+/// Checks a split name: a plain folder name.
+fn check_split(split: &str) -> Result<(), DatasetError> {
+    let ok = !split.is_empty()
+        && split.len() <= 64
+        && split
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        && split != "models";
+    if ok {
+        Ok(())
+    } else {
+        Err(DatasetError::Option(format!(
+            "--split {}: must be 1-64 letters, digits, '_' or '-' (and not `models`)",
+            crate::scene::printable(split)
+        )))
+    }
+}
+
+/// A frame's images, encoded and written by the writer threads.
+struct FrameImages {
+    rgb: RgbaImage,
+    depth: Vec<u16>,
+    unoccluded: Vec<Option<u8>>,
+    visible: Vec<Option<u8>>,
+}
+
+impl FrameImages {
+    /// The encoded files, in [`frame_paths`] order.
+    fn encode(&self, w: u32, h: u32) -> Result<[Vec<u8>; 4], image::ImageError> {
+        let depth: Vec<u8> = self.depth.iter().flat_map(|d| d.to_ne_bytes()).collect();
+        let mask = |ids: &[Option<u8>]| -> Vec<u8> {
+            ids.iter()
+                .map(|id| if id.is_some() { 255 } else { 0 })
+                .collect()
+        };
+        Ok([
+            encode_png(&self.rgb)?,
+            encode_grey_png(&depth, w, h, image::ExtendedColorType::L16)?,
+            encode_grey_png(&mask(&self.unoccluded), w, h, image::ExtendedColorType::L8)?,
+            encode_grey_png(&mask(&self.visible), w, h, image::ExtendedColorType::L8)?,
+        ])
+    }
 }
 
 /// Generates the dataset, or resumes it; see the module doc.
@@ -584,6 +905,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             "--occluded-fraction must be within 0..=1".into(),
         ));
     }
+    check_split(&opts.split)?;
     crate::check::check(scene)?;
     let manifest = DatasetManifest {
         scene: scene.name.clone(),
@@ -593,6 +915,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         randomize_lighting: opts.randomize_lighting,
         randomize_noise: opts.randomize_noise,
         occluded_fraction: opts.occluded_fraction,
+        split: opts.split.clone(),
     };
     let output = |reason: String| DatasetError::Output {
         path: opts.out.clone(),
@@ -604,10 +927,12 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         .map_err(|(path, reason)| DatasetError::Output { path, reason })?;
     // Again under the lock: another dataset may have started meanwhile.
     let resuming = dataset_folder(&opts.out, &manifest).map_err(output)?;
-    let scene_dir = opts.out.join("000000");
+    let scene_dir = opts.out.join(&opts.split).join("000000");
     let rgb_dir = scene_dir.join("rgb");
     let models_dir = opts.out.join("models");
-    for d in [&rgb_dir, &models_dir] {
+    let mut dirs: Vec<PathBuf> = IMAGE_DIRS.iter().map(|d| scene_dir.join(d)).collect();
+    dirs.push(models_dir);
+    for d in &dirs {
         fs::create_dir_all(d).map_err(|e| DatasetError::Output {
             path: d.clone(),
             reason: format!("cannot create it: {e}"),
@@ -627,12 +952,13 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         write_atomic(&mpath, text.as_bytes()).map_err(|e| write_err(&mpath, e))?;
     }
     write_models(scene, &opts.out)?;
+    write_dataset_files(scene, opts, &manifest)?;
     let readme = opts.out.join("README.md");
     write_atomic(&readme, dataset_readme(scene, opts).as_bytes())
         .map_err(|e| write_err(&readme, e))?;
     let lpath = opts.out.join(LABEL_LINES);
     crate::output::check_file(&lpath).map_err(|why| write_err(&lpath, why))?;
-    let done = read_label_lines(&lpath, &rgb_dir, opts.frames)?;
+    let done = read_label_lines(&lpath, &scene_dir, opts.frames)?;
     let resumed = u32::try_from(done.len()).unwrap_or(u32::MAX);
     let mut lines_file = fs::OpenOptions::new()
         .create(true)
@@ -664,7 +990,8 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     let mut rendered = 0u32;
     // PNG encoding, writing and the label line run on two threads beside the renderer.
     // The first write error stops everything: no frame is rendered or written after it.
-    let (tx, rx) = mpsc::sync_channel::<(u32, RgbaImage, String)>(4);
+    let (tx, rx) = mpsc::sync_channel::<(u32, FrameImages, String)>(4);
+    let (cam_w, cam_h) = (scene.camera.width_px, scene.camera.height_px);
     let rx = Arc::new(Mutex::new(rx));
     let first_error: Mutex<Option<DatasetError>> = Mutex::new(None);
     let stopped = AtomicBool::new(false);
@@ -678,7 +1005,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     let result: Result<(), DatasetError> = std::thread::scope(|s| {
         for _ in 0..2 {
             let rx = Arc::clone(&rx);
-            let rgb_dir = rgb_dir.clone();
+            let scene_dir = scene_dir.clone();
             let (lines_file, lpath, stopped, written, fail) =
                 (&lines_file, &lpath, &stopped, &written, &fail);
             s.spawn(move || {
@@ -693,8 +1020,18 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                     if stopped.load(Ordering::SeqCst) {
                         continue;
                     }
-                    let path = rgb_dir.join(frame_file(k));
-                    if let Err(e) = write_png_atomic(&path, &img) {
+                    let paths = frame_paths(&scene_dir, k);
+                    let files = match img.encode(cam_w, cam_h) {
+                        Ok(f) => f,
+                        Err(e) => {
+                            fail(write_err(&paths[0], e));
+                            continue;
+                        }
+                    };
+                    let wrote = paths.iter().zip(&files).try_for_each(|(path, bytes)| {
+                        write_atomic(path, bytes).map_err(|e| write_err(path, e))
+                    });
+                    if let Err(e) = wrote {
                         fail(e);
                         continue;
                     }
@@ -731,18 +1068,28 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 effects.pixel_sigma += d.pixel_sigma;
                 source.set_effects(effects);
                 let img = source.frame(&tb, d.noise_seed)?;
-                let visible = source.label_pass(&tb, &view, true)?;
-                let unoccluded = source.label_pass(&tb, &view, false)?;
+                let visible = tire_ids(&source.label_pass(&tb, &view, true)?);
+                let unoccluded = tire_ids(&source.label_pass(&tb, &view, false)?);
+                let solids = source.solids(&tb, &view)?;
                 let l = label_frame(
                     &scene.camera,
                     &scene.gear,
                     &tb.gear_pose(),
                     &visible,
                     &unoccluded,
+                    &solids,
                     d.chaser_o3.is_some(),
                 );
-                let mut line = serde_json::to_string(&frame_labels_json(&scene.camera, k, &l))
-                    .map_err(|e| write_err(&lpath, e))?;
+                let depth = depth_image(&scene.camera, &solids, &visible, &unoccluded);
+                let mut v = frame_labels_json(&scene.camera, &opts.split, k, &l, &visible);
+                v["scene_camera"]["docksim_render"] = d.meta(&base_effects);
+                let img = FrameImages {
+                    rgb: img,
+                    depth,
+                    unoccluded,
+                    visible,
+                };
+                let mut line = serde_json::to_string(&v).map_err(|e| write_err(&lpath, e))?;
                 line.push('\n');
                 frame_ms.push(t0.elapsed().as_secs_f64() * 1e3);
                 rendered += 1;
@@ -768,7 +1115,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     }
     result?;
     // Every frame and its line are on disk: the BOP and COCO files from the lines.
-    let lines = read_label_lines(&lpath, &rgb_dir, opts.frames)?;
+    let lines = read_label_lines(&lpath, &scene_dir, opts.frames)?;
     if lines.len() as u64 != u64::from(opts.frames) {
         return Err(write_err(
             &lpath,
@@ -779,7 +1126,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             ),
         ));
     }
-    write_labels(scene, &opts.out, &scene_dir, &lines)?;
+    write_labels(scene, &opts.split, &opts.out, &scene_dir, &lines)?;
     let wall_s = started.elapsed().as_secs_f64();
     frame_ms.sort_by(f64::total_cmp);
     Ok(DatasetSummary {
@@ -826,58 +1173,99 @@ pub fn cam_k_opencv(camera: &Camera) -> [f64; 9] {
     ]
 }
 
+/// The lens's distortion coefficients in OpenCV's order (k1, k2, p1, p2, k3), as
+/// `scene_camera.json`'s `cam_dist` gives them.
+pub fn cam_dist_opencv(camera: &Camera) -> [f64; 5] {
+    let d = &camera.distortion;
+    [d.k1, d.k2, d.p1, d.p2, d.k3]
+}
+
+/// Suggested COCO OKS sigmas, one per keypoint (see the dataset README).
+pub const KPT_OKS_SIGMAS: [f64; 7] = [0.025; 7];
+
+/// COCO/mmpose flip pairs (0-based keypoint indices) swapped by a left-right mirror: B and
+/// C, the two front tires, the two rear tires.
+pub const FLIP_PAIRS: [[usize; 2]; 3] = [[1, 2], [3, 4], [5, 6]];
+
 /// Frame `k`'s line of `labels.jsonl`: everything the BOP and COCO files say about it,
 /// under the keys `scene_camera`, `scene_gt`, `scene_gt_info` (BOP, frame key `k`),
-/// `coco_image` and `coco_annotation` (COCO), and `frame` = k.
-pub fn frame_labels_json(cam: &Camera, k: u32, l: &FrameLabels) -> Value {
-    let all: u64 = l.px_all.iter().sum();
+/// `coco_image` and `coco_annotation` (COCO; `null` when no tire pixel is seen), and
+/// `frame` = k.
+pub fn frame_labels_json(
+    cam: &Camera,
+    split: &str,
+    k: u32,
+    l: &FrameLabels,
+    visible_ids: &[Option<u8>],
+) -> Value {
+    let in_image: u64 = l.px_all.iter().sum();
+    let all = in_image + l.px_outside;
     let visib: u64 = l.px_visib.iter().sum();
     let flat: Vec<Value> = l
         .keypoints
         .iter()
         .flat_map(|&(x, y, v)| [json!(x), json!(y), json!(v)])
         .collect();
-    let bbox = if l.bbox_visib[0] >= 0 {
-        l.bbox_visib
-    } else {
-        l.bbox_obj
-    };
-    json!({
-        "frame": k,
-        "scene_camera": { "cam_K": cam_k_opencv(cam), "depth_scale": 1.0 },
-        "scene_gt": [{ "obj_id": GEAR_OBJ_ID, "cam_R_m2c": l.cam_r_m2c, "cam_t_m2c": l.cam_t_m2c }],
-        "scene_gt_info": [{
-            "bbox_obj": l.bbox_obj,
-            "bbox_visib": l.bbox_visib,
-            "px_count_all": all,
-            "px_count_valid": all,
-            "px_count_visib": visib,
-            "visib_fract": if all > 0 { visib as f64 / all as f64 } else { 0.0 },
-            "tires_px_count_all": l.px_all,
-            "tires_px_count_visib": l.px_visib,
-            "chaser_raised": l.occluder,
-        }],
-        "coco_image": {
-            "id": k,
-            "file_name": format!("000000/rgb/{}", frame_file(k)),
-            "width": cam.width_px,
-            "height": cam.height_px,
-        },
-        "coco_annotation": {
+    let annotation = if visib > 0 {
+        json!({
             "id": k + 1,
             "image_id": k,
             "category_id": 1,
             "keypoints": flat,
             "num_keypoints": l.keypoints.iter().filter(|p| p.2 > 0).count(),
-            "bbox": bbox,
+            "bbox": l.coco_bbox,
             "area": visib,
+            "segmentation": coco_rle(|i| visible_ids[i].is_some(), cam.width_px, cam.height_px),
             "iscrowd": 0,
             "gear_pose_o1": {
                 "x_mm": l.gear.position_mm.x, "y_mm": l.gear.position_mm.y,
                 "z_mm": l.gear.position_mm.z, "roll_deg": l.gear.roll_deg,
                 "pitch_deg": l.gear.pitch_deg, "yaw_deg": l.gear.yaw_deg,
             },
+        })
+    } else {
+        Value::Null
+    };
+    json!({
+        "frame": k,
+        "scene_camera": {
+            "cam_K": cam_k_opencv(cam),
+            "depth_scale": DEPTH_SCALE,
+            "cam_dist": cam_dist_opencv(cam),
         },
+        "scene_gt": [{ "obj_id": GEAR_OBJ_ID, "cam_R_m2c": l.cam_r_m2c, "cam_t_m2c": l.cam_t_m2c }],
+        "scene_gt_info": [{
+            "bbox_obj": l.bbox_obj,
+            "bbox_visib": l.bbox_visib,
+            "px_count_all": all,
+            "px_count_valid": in_image,
+            "px_count_visib": visib,
+            "visib_fract": if all > 0 { visib as f64 / all as f64 } else { 0.0 },
+            "tires_px_count_all": l.px_all,
+            "tires_px_count_visib": l.px_visib,
+            "px_count_outside": l.px_outside,
+            "chaser_raised": l.occluder,
+        }],
+        "coco_image": {
+            "id": k,
+            "file_name": format!("{split}/000000/rgb/{}", frame_file(k)),
+            "width": cam.width_px,
+            "height": cam.height_px,
+        },
+        "coco_annotation": annotation,
+    })
+}
+
+/// The COCO category of the gear.
+fn coco_category() -> Value {
+    json!({
+        "id": 1,
+        "name": "landing_gear",
+        "supercategory": "aircraft",
+        "keypoints": KEYPOINT_NAMES,
+        "skeleton": [[1, 2], [2, 3], [3, 1], [4, 5]],
+        "kpt_oks_sigmas": KPT_OKS_SIGMAS,
+        "flip_pairs": FLIP_PAIRS,
     })
 }
 
@@ -885,6 +1273,7 @@ pub fn frame_labels_json(cam: &Camera, k: u32, l: &FrameLabels) -> Value {
 /// atomically.
 fn write_labels(
     scene: &Scene,
+    split: &str,
     out: &Path,
     scene_dir: &Path,
     lines: &BTreeMap<u32, Value>,
@@ -900,7 +1289,9 @@ fn write_labels(
         scene_gt.insert(key.clone(), v["scene_gt"].clone());
         gt_info.insert(key, v["scene_gt_info"].clone());
         images.push(v["coco_image"].clone());
-        annotations.push(v["coco_annotation"].clone());
+        if !v["coco_annotation"].is_null() {
+            annotations.push(v["coco_annotation"].clone());
+        }
     }
     write_json(
         &scene_dir.join("scene_camera.json"),
@@ -911,60 +1302,97 @@ fn write_labels(
         &scene_dir.join("scene_gt_info.json"),
         &Value::Object(gt_info),
     )?;
-    let coco = json!({
-        "info": {
-            "description": format!("docksim synthetic frames of scene `{}`", scene.name),
-            "version": "1",
-        },
+    let info = json!({
+        "description": format!("docksim synthetic frames of scene `{}`", scene.name),
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let mut coco = json!({
+        "info": info,
         "images": images,
         "annotations": annotations,
-        "categories": [{
-            "id": 1,
-            "name": "landing_gear",
-            "supercategory": "aircraft",
-            "keypoints": KEYPOINT_NAMES,
-            "skeleton": [[1, 2], [2, 3], [3, 1], [4, 5]],
-        }],
+        "categories": [coco_category()],
     });
-    write_json(&out.join("coco_keypoints.json"), &coco)
+    write_json(&out.join("coco_keypoints.json"), &coco)?;
+    // BOP's per-scene COCO file: the same annotations, image paths relative to the scene.
+    if let Some(imgs) = coco["images"].as_array_mut() {
+        let prefix = format!("{split}/000000/");
+        for img in imgs {
+            if let Some(name) = img["file_name"].as_str() {
+                img["file_name"] = json!(name.strip_prefix(&prefix).unwrap_or(name));
+            }
+        }
+    }
+    write_json(&scene_dir.join("scene_gt_coco.json"), &coco)
 }
+
+/// The gear's four tires as one watertight mesh in the gear frame (mm): per tire, two
+/// rings of `segments` vertices shared by the tread and the caps, and a centre per cap;
+/// triangles counter-clockwise seen from outside. Returns (positions, normals, faces).
+pub fn gear_model_mesh(
+    gear: &GearGeometry,
+    segments: u32,
+) -> (Vec<DVec3>, Vec<DVec3>, Vec<[usize; 3]>) {
+    let n = segments.max(3) as usize;
+    let (r, half) = (gear.tire_radius_mm, 0.5 * gear.tire_width_mm);
+    let mut pos = Vec::new();
+    let mut nrm = Vec::new();
+    let mut faces = Vec::new();
+    for c in gear.tire_centres() {
+        let base = pos.len();
+        // Ring vertex i at y = −half is base + 2i, at +half base + 2i + 1; normals the
+        // mean of the tread's and the cap's.
+        for i in 0..n {
+            let (s, co) = (std::f64::consts::TAU * i as f64 / n as f64).sin_cos();
+            for y in [-half, half] {
+                pos.push(c + DVec3::new(r * co, y, r * s));
+                nrm.push(DVec3::new(co, y.signum(), s).normalize());
+            }
+        }
+        let (lo, hi) = (base + 2 * n, base + 2 * n + 1);
+        pos.push(c - DVec3::Y * half);
+        nrm.push(-DVec3::Y);
+        pos.push(c + DVec3::Y * half);
+        nrm.push(DVec3::Y);
+        for i in 0..n {
+            let j = (i + 1) % n;
+            let (a0, a1, b0, b1) = (
+                base + 2 * i,
+                base + 2 * i + 1,
+                base + 2 * j,
+                base + 2 * j + 1,
+            );
+            // The same winding as the renderer's cylinder (outward normals).
+            faces.push([a0, a1, b1]);
+            faces.push([a0, b1, b0]);
+            faces.push([lo, a0, b0]);
+            faces.push([hi, b1, a1]);
+        }
+    }
+    (pos, nrm, faces)
+}
+
+/// The rotation by 180° about the gear's x2 axis that maps the tire-only model onto
+/// itself (front tires swapped, rear tires swapped), as BOP's `symmetries_discrete`
+/// entry: a 4×4 matrix, row-major, translation in mm.
+pub const SYMMETRY_X180: [f64; 16] = [
+    1.0, 0.0, 0.0, 0.0, //
+    0.0, -1.0, 0.0, 0.0, //
+    0.0, 0.0, -1.0, 0.0, //
+    0.0, 0.0, 0.0, 1.0,
+];
 
 /// The gear's tires as one PLY mesh in the gear frame (mm), and BOP's models_info.json.
 fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError> {
-    use crate::render::Mesh;
-    let g = &scene.gear;
-    let tire = Mesh::cylinder(g.tire_radius_mm, g.tire_width_mm, 64);
-    let mut verts = Vec::new();
-    let mut faces = Vec::new();
-    for c in g.tire_centres() {
-        let base = verts.len();
-        for v in &tire.vertices {
-            verts.push([
-                f64::from(v[0]) + c.x,
-                f64::from(v[1]) + c.y,
-                f64::from(v[2]) + c.z,
-                f64::from(v[3]),
-                f64::from(v[4]),
-                f64::from(v[5]),
-            ]);
-        }
-        for t in tire.indices.chunks_exact(3) {
-            faces.push([
-                base + t[0] as usize,
-                base + t[1] as usize,
-                base + t[2] as usize,
-            ]);
-        }
-    }
+    let (verts, normals, faces) = gear_model_mesh(&scene.gear, crate::render::gear::TIRE_SEGMENTS);
     let mut ply = format!(
-        "ply\nformat ascii 1.0\ncomment docksim gear: four tires, gear frame O2, mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        "ply\nformat ascii 1.0\ncomment docksim gear: four tires (closed cylinders), gear frame O2, mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
         verts.len(),
         faces.len()
     );
-    for v in &verts {
+    for (v, n) in verts.iter().zip(&normals) {
         ply.push_str(&format!(
             "{:.4} {:.4} {:.4} {:.5} {:.5} {:.5}\n",
-            v[0], v[1], v[2], v[3], v[4], v[5]
+            v.x, v.y, v.z, n.x, n.y, n.z
         ));
     }
     for f in &faces {
@@ -973,16 +1401,14 @@ fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError> {
     let path = out.join("models").join("obj_000001.ply");
     write_atomic(&path, ply.as_bytes()).map_err(|e| write_err(&path, e))?;
     let (mut lo, mut hi) = (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN));
-    for v in &verts {
-        let p = DVec3::new(v[0], v[1], v[2]);
-        lo = lo.min(p);
-        hi = hi.max(p);
+    for p in &verts {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
     }
     let mut diameter = 0.0f64;
-    for a in &verts {
-        for b in verts.iter().step_by(7) {
-            diameter = diameter
-                .max((DVec3::new(a[0], a[1], a[2]) - DVec3::new(b[0], b[1], b[2])).length());
+    for (i, a) in verts.iter().enumerate() {
+        for b in &verts[i + 1..] {
+            diameter = diameter.max(a.distance(*b));
         }
     }
     let size = hi - lo;
@@ -990,8 +1416,47 @@ fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError> {
         "diameter": diameter,
         "min_x": lo.x, "min_y": lo.y, "min_z": lo.z,
         "size_x": size.x, "size_y": size.y, "size_z": size.z,
+        "symmetries_discrete": [SYMMETRY_X180],
     }});
     write_json(&out.join("models").join("models_info.json"), &info)
+}
+
+/// `DIR/camera.json` (BOP's dataset-level camera, plus `cam_dist`) and
+/// `DIR/dataset_info.json` (the manifest, the crate's version, the conventions).
+fn write_dataset_files(
+    scene: &Scene,
+    opts: &DatasetOptions,
+    manifest: &DatasetManifest,
+) -> Result<(), DatasetError> {
+    let k = cam_k_opencv(&scene.camera);
+    let camera = json!({
+        "cx": k[2], "cy": k[5], "fx": k[0], "fy": k[4],
+        "width": scene.camera.width_px, "height": scene.camera.height_px,
+        "depth_scale": DEPTH_SCALE,
+        "cam_dist": cam_dist_opencv(&scene.camera),
+    });
+    write_json(&opts.out.join("camera.json"), &camera)?;
+    let info = json!({
+        "generator": "docksim dataset",
+        "docksim_version": env!("CARGO_PKG_VERSION"),
+        "scene": manifest.scene,
+        "scene_hash": manifest.scene_hash,
+        "seed": manifest.seed,
+        "frames": manifest.frames,
+        "split": manifest.split,
+        "randomize_lighting": manifest.randomize_lighting,
+        "randomize_noise": manifest.randomize_noise,
+        "occluded_fraction": manifest.occluded_fraction,
+        "scene_noise": {
+            "pixel_sigma": scene.noise.pixel_sigma,
+        },
+        "obj_ids": [GEAR_OBJ_ID],
+        "depth_scale": DEPTH_SCALE,
+        "im_size": [scene.camera.width_px, scene.camera.height_px],
+        "keypoints": KEYPOINT_NAMES,
+        "cam_dist_order": ["k1", "k2", "p1", "p2", "k3"],
+    });
+    write_json(&opts.out.join("dataset_info.json"), &info)
 }
 
 fn dataset_readme(scene: &Scene, opts: &DatasetOptions) -> String {

@@ -141,6 +141,16 @@ impl FrameSource {
         let img = self.renderer.render(&view.intrinsics, &draw)?;
         self.processor.distort_labels(&img, &self.camera)
     }
+
+    /// The solids the label pass with occluders draws (see
+    /// [`Renderer::testbed_solids`]), for exact CPU depth.
+    pub fn solids(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+    ) -> Result<Vec<crate::render::raycast::Solid>, RenderError> {
+        self.renderer.testbed_solids(testbed, view)
+    }
 }
 
 /// Why a still could not be made.

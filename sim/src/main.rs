@@ -108,6 +108,9 @@ enum Command {
         /// Fraction of frames with the chaser raised (level), hiding part of the tires.
         #[arg(long, default_value_t = 0.0)]
         occluded_fraction: f64,
+        /// BOP split folder of the frames (DIR/SPLIT/000000/).
+        #[arg(long, default_value = sim::dataset::DEFAULT_SPLIT)]
+        split: String,
     },
     /// Fly one closed-loop docking episode: frames rendered every T_s, the controller's
     /// vision, prediction, plan and speed control commanding the chaser, the contacts
@@ -405,6 +408,7 @@ fn run(cli: Cli) -> Result<()> {
             randomize_lighting,
             randomize_noise,
             occluded_fraction,
+            split,
         } => {
             use std::io::IsTerminal;
             let s = Scene::load(&scene)?;
@@ -416,6 +420,7 @@ fn run(cli: Cli) -> Result<()> {
                 randomize_noise,
                 occluded_fraction,
                 progress: std::io::stderr().is_terminal(),
+                split,
             };
             let summary = sim::dataset::generate(&s, &opts)
                 .with_context(|| format!("dataset of {}", scene.display()))?;

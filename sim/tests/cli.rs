@@ -1232,14 +1232,22 @@ fn dataset_interrupted_is_usable_and_resumes_to_the_same_files() {
     );
     for v in &lines {
         let k = v["frame"].as_u64().expect("frame");
-        let png = a.join(format!("000000/rgb/{k:06}.png"));
+        let png = a.join(format!("train_pbr/000000/rgb/{k:06}.png"));
         let img = image::open(&png)
             .unwrap_or_else(|e| panic!("{}: {e}", png.display()))
             .into_rgb8();
         assert_eq!(img.dimensions(), (1280, 1024));
+        // A listed frame has every file of its unit.
+        for f in [
+            format!("train_pbr/000000/depth/{k:06}.png"),
+            format!("train_pbr/000000/mask/{k:06}_000000.png"),
+            format!("train_pbr/000000/mask_visib/{k:06}_000000.png"),
+        ] {
+            assert!(a.join(&f).is_file(), "{f} missing for a listed frame");
+        }
         assert_eq!(
             v["coco_image"]["file_name"],
-            format!("000000/rgb/{k:06}.png")
+            format!("train_pbr/000000/rgb/{k:06}.png")
         );
         assert!(v["scene_gt"][0]["cam_t_m2c"].is_array());
         assert!(v["coco_annotation"]["keypoints"].is_array());
@@ -1298,8 +1306,8 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "the write error fails the dataset");
     assert!(
-        err.contains("000000/rgb/000000.png: File too large")
-            || err.contains("000000/rgb/000001.png: File too large"),
+        err.contains("train_pbr/000000/rgb/000000.png: File too large")
+            || err.contains("train_pbr/000000/rgb/000001.png: File too large"),
         "the first frame's error: {err}"
     );
     assert_eq!(err.matches("File too large").count(), 1, "one error: {err}");
@@ -1312,7 +1320,7 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
     // Two writers and four frames queued: at most seven more rendered after the failure.
     assert!(rendered <= 8, "stopped early: {rendered} of 40 rendered");
     assert!(partial_files(&out).is_empty(), "{:?}", partial_files(&out));
-    let pngs = std::fs::read_dir(out.join("000000/rgb"))
+    let pngs = std::fs::read_dir(out.join("train_pbr/000000/rgb"))
         .expect("ls")
         .count();
     assert_eq!(pngs, 0, "no frame fits");

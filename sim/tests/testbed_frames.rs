@@ -265,6 +265,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
         randomize_noise: false,
         occluded_fraction: 0.5,
         progress: false,
+        split: sim::dataset::DEFAULT_SPLIT.into(),
     };
     let a = dir.path().join("a");
     let summary = sim::dataset::generate(&s, &opts(a.clone())).expect("dataset");
@@ -274,15 +275,15 @@ fn dataset_labels_match_the_scene_and_repeat() {
         "coco_keypoints.json",
         "models/obj_000001.ply",
         "models/models_info.json",
-        "000000/scene_camera.json",
-        "000000/scene_gt.json",
-        "000000/scene_gt_info.json",
+        "train_pbr/000000/scene_camera.json",
+        "train_pbr/000000/scene_gt.json",
+        "train_pbr/000000/scene_gt_info.json",
     ] {
         assert!(a.join(f).is_file(), "{f} missing");
     }
-    let cams = read_json(&a.join("000000/scene_camera.json"));
-    let gts = read_json(&a.join("000000/scene_gt.json"));
-    let infos = read_json(&a.join("000000/scene_gt_info.json"));
+    let cams = read_json(&a.join("train_pbr/000000/scene_camera.json"));
+    let gts = read_json(&a.join("train_pbr/000000/scene_gt.json"));
+    let infos = read_json(&a.join("train_pbr/000000/scene_gt_info.json"));
     let coco = read_json(&a.join("coco_keypoints.json"));
     let anns = coco["annotations"].as_array().expect("annotations");
     assert_eq!(anns.len(), 8);
@@ -290,7 +291,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
     for ann in anns {
         let k = ann["image_id"].as_u64().expect("id");
         let key = k.to_string();
-        let img = image::open(a.join(format!("000000/rgb/{k:06}.png")))
+        let img = image::open(a.join(format!("train_pbr/000000/rgb/{k:06}.png")))
             .expect("frame")
             .into_rgba8();
         assert_eq!(img.dimensions(), (s.camera.width_px, s.camera.height_px));
@@ -406,10 +407,10 @@ fn dataset_labels_match_the_scene_and_repeat() {
     sim::dataset::generate(&s, &opts(b.clone())).expect("dataset");
     for f in [
         "coco_keypoints.json",
-        "000000/scene_gt.json",
-        "000000/scene_gt_info.json",
-        "000000/rgb/000003.png",
-        "000000/rgb/000007.png",
+        "train_pbr/000000/scene_gt.json",
+        "train_pbr/000000/scene_gt_info.json",
+        "train_pbr/000000/rgb/000003.png",
+        "train_pbr/000000/rgb/000007.png",
     ] {
         let (x, y) = (
             std::fs::read(a.join(f)).expect("a"),
@@ -435,6 +436,7 @@ fn dataset_into_an_unwritable_folder_is_refused() {
             randomize_noise: false,
             occluded_fraction: 0.0,
             progress: false,
+            split: sim::dataset::DEFAULT_SPLIT.into(),
         },
     )
     .expect_err("must fail");
@@ -442,5 +444,362 @@ fn dataset_into_an_unwritable_folder_is_refused() {
     assert!(
         msg.contains("not-a-folder") && msg.contains("cannot create"),
         "{msg}"
+    );
+}
+
+fn nums(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().map(f).collect()
+}
+
+/// A PLY as `write_models` writes it (ASCII, x y z nx ny nz, triangles).
+fn read_ply(path: &Path) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+    let text = std::fs::read_to_string(path).expect("ply");
+    let mut lines = text.lines();
+    let (mut nv, mut nf) = (0, 0);
+    for l in lines.by_ref() {
+        if let Some(n) = l.strip_prefix("element vertex ") {
+            nv = n.parse().expect("n");
+        }
+        if let Some(n) = l.strip_prefix("element face ") {
+            nf = n.parse().expect("n");
+        }
+        if l == "end_header" {
+            break;
+        }
+    }
+    let verts = (0..nv)
+        .map(|_| {
+            let v: Vec<f64> = lines
+                .next()
+                .expect("vertex")
+                .split_whitespace()
+                .map(|x| x.parse().expect("float"))
+                .collect();
+            DVec3::new(v[0], v[1], v[2])
+        })
+        .collect();
+    let faces = (0..nf)
+        .map(|_| {
+            let v: Vec<usize> = lines
+                .next()
+                .expect("face")
+                .split_whitespace()
+                .map(|x| x.parse().expect("int"))
+                .collect();
+            assert_eq!(v[0], 3);
+            [v[1], v[2], v[3]]
+        })
+        .collect();
+    (verts, faces)
+}
+
+/// Möller–Trumbore: the ray parameter where `dir` from the origin meets the triangle.
+fn ray_triangle(dir: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64> {
+    let (e1, e2) = (b - a, c - a);
+    let p = dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let s = -a;
+    let u = s.dot(p) / det;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = dir.dot(q) / det;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let t = e2.dot(q) / det;
+    (t > 0.0).then_some(t)
+}
+
+fn grey(path: &Path) -> image::DynamicImage {
+    image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Issue 13: depth and masks are consistent with the pose, the model and the label pass;
+/// the model is watertight with its declared symmetry; COCO's RLE is pycocotools'.
+#[test]
+fn dataset_depth_masks_and_model_agree_with_the_pose() {
+    let mut s = scene("compound.json");
+    // A lens with the issue's k1, so that the rays must follow the written cam_dist.
+    s.camera.distortion = Distortion {
+        k1: -0.25,
+        k2: 0.05,
+        p1: 0.001,
+        p2: -0.0015,
+        k3: 0.0,
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("ds");
+    let opts = sim::dataset::DatasetOptions {
+        frames: 3,
+        seed: 11,
+        out: out.clone(),
+        randomize_lighting: true,
+        randomize_noise: true,
+        occluded_fraction: 0.7,
+        progress: false,
+        split: "train_pbr".into(),
+    };
+    sim::dataset::generate(&s, &opts).expect("dataset");
+    let sd = out.join("train_pbr/000000");
+    let cams = read_json(&sd.join("scene_camera.json"));
+    let gts = read_json(&sd.join("scene_gt.json"));
+    let infos = read_json(&sd.join("scene_gt_info.json"));
+    let coco = read_json(&out.join("coco_keypoints.json"));
+    let camera = read_json(&out.join("camera.json"));
+    let dinfo = read_json(&out.join("dataset_info.json"));
+    assert_eq!(dinfo["seed"], 11);
+    assert_eq!(dinfo["scene"], s.name.as_str());
+    assert_eq!(dinfo["docksim_version"], env!("CARGO_PKG_VERSION"));
+    let (verts, faces) = read_ply(&out.join("models/obj_000001.ply"));
+
+    // The model: every edge shared by exactly two faces, once in each direction
+    // (closed, consistently oriented); its volume that of four cylinders.
+    let mut edges = std::collections::HashMap::new();
+    for f in &faces {
+        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            *edges.entry((a, b)).or_insert(0) += 1;
+        }
+    }
+    for (&(a, b), &n) in &edges {
+        assert_eq!(n, 1, "edge {a}-{b} used {n} times in one direction");
+        assert_eq!(edges.get(&(b, a)), Some(&1), "edge {a}-{b} is open");
+    }
+    let volume: f64 = faces
+        .iter()
+        .map(|f| verts[f[0]].dot(verts[f[1]].cross(verts[f[2]])) / 6.0)
+        .sum();
+    let (r, w) = (s.gear.tire_radius_mm, s.gear.tire_width_mm);
+    let cylinders = 4.0 * std::f64::consts::PI * r * r * w;
+    assert!(
+        (volume / cylinders - 1.0).abs() < 2e-3,
+        "volume {volume} vs {cylinders}"
+    );
+    // The declared symmetry maps the vertex set onto itself.
+    let info = read_json(&out.join("models/models_info.json"));
+    let syms = info["1"]["symmetries_discrete"].as_array().expect("syms");
+    assert_eq!(syms.len(), 1);
+    let m = nums(&syms[0]);
+    assert_eq!(m.len(), 16);
+    let key = |p: DVec3| {
+        (
+            (p.x * 100.0).round() as i64,
+            (p.y * 100.0).round() as i64,
+            (p.z * 100.0).round() as i64,
+        )
+    };
+    let set: std::collections::HashSet<_> = verts.iter().map(|&p| key(p)).collect();
+    for p in &verts {
+        let q = DVec3::new(
+            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
+            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
+            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
+        );
+        assert!(
+            set.contains(&key(q)),
+            "symmetry maps {p} to {q}, off the model"
+        );
+    }
+    assert_eq!(&m[12..], &[0.0, 0.0, 0.0, 1.0]);
+
+    let (wpx, hpx) = (s.camera.width_px as usize, s.camera.height_px as usize);
+    let anns = coco["annotations"].as_array().expect("anns");
+    let mut occluded_px = 0;
+    for k in 0..3u32 {
+        let key = k.to_string();
+        let cam = &cams[&key];
+        let kk = nums(&cam["cam_K"]);
+        assert_eq!(kk[0], f(&camera["fx"]));
+        assert_eq!(kk[2], f(&camera["cx"]));
+        let dist = nums(&cam["cam_dist"]);
+        let lens = Distortion {
+            k1: dist[0],
+            k2: dist[1],
+            p1: dist[2],
+            p2: dist[3],
+            k3: dist[4],
+        };
+        assert_eq!(lens, s.camera.distortion);
+        let scale = f(&cam["depth_scale"]);
+        let gt = &gts[&key][0];
+        let (rm, tv) = (nums(&gt["cam_R_m2c"]), nums(&gt["cam_t_m2c"]));
+        let to_cam = |p: DVec3| {
+            DVec3::new(
+                rm[0] * p.x + rm[1] * p.y + rm[2] * p.z + tv[0],
+                rm[3] * p.x + rm[4] * p.y + rm[5] * p.z + tv[1],
+                rm[6] * p.x + rm[7] * p.y + rm[8] * p.z + tv[2],
+            )
+        };
+        let tris: Vec<[DVec3; 3]> = faces
+            .iter()
+            .map(|f| {
+                [
+                    to_cam(verts[f[0]]),
+                    to_cam(verts[f[1]]),
+                    to_cam(verts[f[2]]),
+                ]
+            })
+            .collect();
+        let depth = grey(&sd.join(format!("depth/{k:06}.png"))).into_luma16();
+        let mask = grey(&sd.join(format!("mask/{k:06}_000000.png"))).into_luma8();
+        let visib = grey(&sd.join(format!("mask_visib/{k:06}_000000.png"))).into_luma8();
+        // mask_visib and mask are the label passes, rendered again here.
+        let (vis_pass, all_pass) =
+            sim::dataset::frame_label_passes(&s, &opts, k).expect("label passes");
+        for (m, pass) in [(&visib, &vis_pass), (&mask, &all_pass)] {
+            for (a, b) in m.pixels().zip(pass.pixels()) {
+                assert_eq!(a[0] == 255, tire_id_of(b).is_some(), "frame {k}");
+                assert!(a[0] == 0 || a[0] == 255);
+            }
+        }
+        let info = &infos[&key][0];
+        let count = |img: &image::GrayImage| img.pixels().filter(|p| p[0] > 0).count() as u64;
+        assert_eq!(count(&visib), info["px_count_visib"].as_u64().expect("n"));
+        assert_eq!(count(&mask), info["px_count_valid"].as_u64().expect("n"));
+        // Depth: set exactly on the silhouette; where the tire is seen, the model's depth
+        // along the pixel's ray (BOP/OpenCV: integer pixel coordinates at centres); where
+        // it is hidden, something nearer.
+        let (mut checked, mut missed, mut worst) = (0, 0, 0.0f64);
+        for y in 0..hpx {
+            for x in 0..wpx {
+                let d = depth.get_pixel(x as u32, y as u32)[0];
+                let m = mask.get_pixel(x as u32, y as u32)[0] > 0;
+                assert_eq!(d > 0, m, "frame {k} pixel ({x}, {y}): depth {d}, mask {m}");
+                if !m || (x + 3 * y) % 5 != 0 {
+                    continue;
+                }
+                let pd = glam::DVec2::new((x as f64 - kk[2]) / kk[0], (y as f64 - kk[5]) / kk[4]);
+                let pu = lens.undistort(pd).expect("undistort");
+                let ray = DVec3::new(pu.x, pu.y, 1.0);
+                let model_z = tris
+                    .iter()
+                    .filter_map(|t| ray_triangle(ray, t[0], t[1], t[2]))
+                    .fold(f64::INFINITY, f64::min);
+                let z = f64::from(d) * scale;
+                if !model_z.is_finite() {
+                    missed += 1;
+                    continue;
+                }
+                if visib.get_pixel(x as u32, y as u32)[0] > 0 {
+                    checked += 1;
+                    worst = worst.max((z - model_z).abs());
+                } else {
+                    // Hidden (or on the occluder's edge, which mixes the label colour):
+                    // never behind the model, mostly a nearer body.
+                    assert!(
+                        z <= model_z + 1.0,
+                        "frame {k} ({x}, {y}): depth {z} behind the model's {model_z}"
+                    );
+                    if z < model_z - 1.0 {
+                        occluded_px += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 5000, "{checked}");
+        // Silhouette-edge pixels that MSAA counted covered while their centre's ray
+        // passes just outside (the depth then comes from the ideal pixel's centre).
+        assert!(
+            missed * 100 <= checked,
+            "{missed} of {checked} rays miss the model"
+        );
+        assert!(worst <= 1.0, "frame {k}: depth off the model by {worst} mm");
+        eprintln!("frame {k}: {checked} depth pixels within {worst:.3} mm of the PLY");
+        // COCO: the RLE (column-major runs from a zero run) decodes to mask_visib.
+        let ann = anns
+            .iter()
+            .find(|a| a["image_id"] == k)
+            .expect("annotation");
+        let seg = &ann["segmentation"];
+        assert_eq!(seg["size"], serde_json::json!([hpx, wpx]));
+        let mut flat = vec![false; wpx * hpx];
+        let mut at = 0usize;
+        for (i, run) in seg["counts"].as_array().expect("counts").iter().enumerate() {
+            let run = run.as_u64().expect("run") as usize;
+            for p in &mut flat[at..at + run] {
+                *p = i % 2 == 1;
+            }
+            at += run;
+        }
+        assert_eq!(at, wpx * hpx);
+        for x in 0..wpx {
+            for y in 0..hpx {
+                assert_eq!(
+                    flat[x * hpx + y],
+                    visib.get_pixel(x as u32, y as u32)[0] > 0
+                );
+            }
+        }
+        assert_eq!(ann["area"].as_u64(), info["px_count_visib"].as_u64());
+    }
+    assert!(occluded_px > 100, "no hidden pixel checked ({occluded_px})");
+    let cat = &coco["categories"][0];
+    assert_eq!(cat["kpt_oks_sigmas"].as_array().expect("sigmas").len(), 7);
+}
+
+/// Issue 13: a gear crossing the image edge is counted as BOP's `calc_gt_info` counts it,
+/// on an enlarged canvas: the same silhouette as in a camera that sees it whole, an
+/// unclipped `bbox_obj`, and a visible fraction below 1.
+#[test]
+fn truncated_gear_follows_bop_gt_info() {
+    let mut whole = scene("compound.json");
+    whole.camera.distortion = Distortion::default();
+    // The principal point moved right: the gear at rest 450 px further right, crossing
+    // the image's right edge.
+    const SHIFT: f64 = 450.0;
+    let mut cut = whole.clone();
+    cut.camera.cx_px += SHIFT;
+    // The scene check refuses a camera that cuts the gear at rest, so the frame's labels
+    // are made here as `docksim dataset` makes them, without it.
+    let gen_info = |s: &Scene, _name: &str| {
+        let pose = s.target.as_ref().expect("target").rest_pose();
+        let mut src = FrameSource::new(s, ViewKind::Camera).expect("renderer");
+        let view = View::camera(&s.camera);
+        let tb = Testbed::new_posed(s, Some(&pose), None).expect("testbed");
+        let vis = sim::dataset::tire_ids(&src.label_pass(&tb, &view, true).expect("pass"));
+        let all = sim::dataset::tire_ids(&src.label_pass(&tb, &view, false).expect("pass"));
+        let solids = src.solids(&tb, &view).expect("solids");
+        let l = sim::dataset::label_frame(
+            &s.camera,
+            &s.gear,
+            &tb.gear_pose(),
+            &vis,
+            &all,
+            &solids,
+            false,
+        );
+        sim::dataset::frame_labels_json(&s.camera, "test", 0, &l, &vis)["scene_gt_info"][0].clone()
+    };
+    let (a, b) = (gen_info(&whole, "whole"), gen_info(&cut, "cut"));
+    let n = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
+    let (box_a, box_b) = (nums(&a["bbox_obj"]), nums(&b["bbox_obj"]));
+    eprintln!("whole {a}\ncut {b}");
+    assert!(n(&a, "px_count_outside") == 0.0 && (n(&a, "visib_fract") - 1.0).abs() < 1e-12);
+    assert!(
+        box_a[0] + box_a[2] < 1279.0,
+        "the whole gear is in view: {box_a:?}"
+    );
+    assert!(
+        box_b[0] + box_b[2] > 1280.0,
+        "bbox_obj is not clipped: {box_b:?}"
+    );
+    assert!(
+        (box_b[0] - box_a[0] - SHIFT).abs() <= 2.0,
+        "{box_a:?} {box_b:?}"
+    );
+    assert!((box_b[2] - box_a[2]).abs() <= 2.0 && (box_b[3] - box_a[3]).abs() <= 2.0);
+    let (all_a, all_b) = (n(&a, "px_count_all"), n(&b, "px_count_all"));
+    assert!((all_b / all_a - 1.0).abs() < 0.01, "{all_a} vs {all_b}");
+    let frac = n(&b, "visib_fract");
+    assert!(frac < 0.99 && frac > 0.1, "visib_fract {frac}");
+    assert!((frac - n(&b, "px_count_visib") / all_b).abs() < 1e-12);
+    let vis_b = nums(&b["bbox_visib"]);
+    assert!(
+        vis_b[0] + vis_b[2] <= 1279.0,
+        "bbox_visib stays in the image: {vis_b:?}"
     );
 }

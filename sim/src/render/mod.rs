@@ -12,6 +12,7 @@ pub mod effects;
 pub mod error;
 pub mod gear;
 pub mod mesh;
+pub mod raycast;
 pub mod readback;
 pub mod testbed;
 

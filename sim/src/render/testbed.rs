@@ -213,6 +213,36 @@ impl Renderer {
         self.paint_testbed(testbed, view, Paint::TireIds { occluders }, 0.0)
     }
 
+    /// The solids of the label pass with occluders (every collider and piston rod
+    /// `testbed_id_draw_list` draws), for exact CPU depth ([`super::raycast`]).
+    pub fn testbed_solids(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+    ) -> Result<Vec<super::raycast::Solid>, RenderError> {
+        use super::raycast::{Solid, SolidShape};
+        let draw = self.testbed_id_draw_list(testbed, view, true)?;
+        let kinds: HashMap<MeshId, UnitMesh> = self
+            .unit_meshes
+            .iter()
+            .map(|(k, id)| (*id, k.clone()))
+            .collect();
+        let mut out = Vec::with_capacity(draw.instances.len());
+        for inst in &draw.instances {
+            let shape = match kinds.get(&inst.mesh_id) {
+                Some(UnitMesh::Cylinder(_)) => SolidShape::Cylinder,
+                Some(UnitMesh::Cube) => SolidShape::Cube,
+                _ => continue,
+            };
+            let tire = (0..4).find(|&k| tire_id_colour(k) == inst.colour);
+            let model = glam::Mat4::from_cols_array_2d(&inst.model).as_dmat4();
+            if let Some(s) = Solid::new(shape, &model, tire) {
+                out.push(s);
+            }
+        }
+        Ok(out)
+    }
+
     fn paint_testbed(
         &mut self,
         testbed: &Testbed,
