@@ -14,11 +14,19 @@ skip() {
 command -v python3 >/dev/null || skip "no python3 on PATH"
 venv=target/pyenv
 if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv" >/dev/null 2>&1 \
-        || { rm -rf "$venv"; skip "python3 -m venv failed (Debian: apt-get install python3-venv)"; }
+    if ! python3 -m venv "$venv" >/dev/null 2>&1; then
+        rm -rf "$venv"
+        # Debian's python3 has venv in a package of its own: install it when root.
+        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+            apt-get install -y --no-install-recommends python3-venv >/dev/null 2>&1 || true
+        fi
+        python3 -m venv "$venv" >/dev/null 2>&1 \
+            || { rm -rf "$venv"; skip "python3 -m venv failed (Debian: apt-get install python3-venv)"; }
+    fi
 fi
 if ! "$venv/bin/python" -c "import pycocotools, numpy, PIL" 2>/dev/null; then
-    timeout 600 "$venv/bin/pip" install -q pycocotools numpy pillow >/dev/null 2>&1 \
+    timeout 300 "$venv/bin/pip" install -q --timeout 20 --retries 1 pycocotools numpy pillow \
+        >/dev/null 2>&1 \
         || skip "pip install pycocotools numpy pillow failed (PyPI unreachable?)"
 fi
 out=$(mktemp -d)
