@@ -1,7 +1,7 @@
 //! The navigation camera: pinhole intrinsics, Brown-Conrady distortion and the mount at
 //! elevation λ on the chaser's base (paper III-A1, Fig. 6 and 7).
 //!
-//! Frames (see `shared/DESIGN.md`):
+//! Frames (as the README's layout section states them):
 //! - camera frame (OpenCV): x right, y down, z along the optical axis; pixel centres at
 //!   integer + 0.5, so the image's top-left corner is (0, 0);
 //! - navigation frame O1x1y1z1: origin at the optical centre, X1 horizontal and forward,
@@ -123,7 +123,7 @@ pub struct Camera {
 }
 
 impl Default for Camera {
-    /// The default camera of `shared/DESIGN.md`: 1280×1024 px of 4.8 µm, f = 6 mm, λ = 20°.
+    /// The project's reference camera: 1280×1024 px of 4.8 µm, f = 6 mm, λ = 20°.
     fn default() -> Self {
         Self {
             width_px: 1280,

@@ -34,7 +34,7 @@ pub struct GearGeometry {
 }
 
 impl Default for GearGeometry {
-    /// The gear of `shared/DESIGN.md`: BC = 200 mm, AD = 240 mm, tires r = 30 mm,
+    /// The project's reference gear: BC = 200 mm, AD = 240 mm, tires r = 30 mm,
     /// w = 20 mm, front tires 50 mm apart.
     fn default() -> Self {
         Self {

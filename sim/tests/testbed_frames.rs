@@ -526,6 +526,7 @@ fn a_chaser_partly_over_the_rear_tires_is_masked_from_its_encoders() {
         }
         Err(e) => eprintln!("unmasked: refused: {e}"),
     }
+}
 
 fn nums(v: &serde_json::Value) -> Vec<f64> {
     v.as_array().expect("array").iter().map(f).collect()

@@ -1,4 +1,4 @@
-//! The wgpu offscreen renderer (`shared/DESIGN.md`, "Rendering"): one device and pipeline
+//! The wgpu offscreen renderer (the README's layout): one device and pipeline
 //! for every frame, meshes of the scene's bodies in the camera frame, the navigation
 //! camera's pinhole projection (paper III-A1), ambient plus one directional light, and a
 //! single readback helper that returns an [`image::RgbaImage`].

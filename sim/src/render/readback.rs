@@ -1,4 +1,4 @@
-//! The one readback helper (`shared/STYLE.md` rule 9): it owns the padded-row arithmetic
+//! The one readback helper (one place for it): it owns the padded-row arithmetic
 //! of texture → buffer copies and waits on the submission with a timeout, since a
 //! software rasterizer can be slow.
 //!

@@ -1,5 +1,5 @@
-//! The whole testbed drawn from the Rapier world's colliders (`shared/DESIGN.md`,
-//! "Rendering"): every solid collider of both platforms (plates, leg cylinders), the
+//! The whole testbed drawn from the Rapier world's colliders (the README's
+//! layout): every solid collider of both platforms (plates, leg cylinders), the
 //! piston rods between the leg joints, the four tires, the gripper's cradles and its
 //! mechanism frame, each at the pose its body has in the world. The chaser's own body
 //! therefore really hides the tires from the camera when it stands in the sight line.
