@@ -128,10 +128,17 @@ impl EffectsProcessor {
             h: h as usize,
             rgb: vec![[0.0; 3]; w as usize * h as usize],
         };
-        for f in subframes {
-            for (acc, px) in p.rgb.iter_mut().zip(f.pixels()) {
-                for c in 0..3 {
-                    acc[c] += f32::from(px[c]) / n;
+        if subframes.len() == 1 {
+            // One sub-frame: its values as they are (x / 1 is x, bit for bit).
+            for (acc, px) in p.rgb.iter_mut().zip(first.pixels()) {
+                *acc = [f32::from(px[0]), f32::from(px[1]), f32::from(px[2])];
+            }
+        } else {
+            for f in subframes {
+                for (acc, px) in p.rgb.iter_mut().zip(f.pixels()) {
+                    for c in 0..3 {
+                        acc[c] += f32::from(px[c]) / n;
+                    }
                 }
             }
         }
@@ -161,11 +168,28 @@ impl EffectsProcessor {
         }
         let mut out = RgbaImage::new(w, h);
         for (o, v) in out.pixels_mut().zip(&p.rgb) {
-            let q = |x: f32| x.round().clamp(0.0, 255.0) as u8;
-            *o = image::Rgba([q(v[0]), q(v[1]), q(v[2]), 255]);
+            *o = image::Rgba([to_u8(v[0]), to_u8(v[1]), to_u8(v[2]), 255]);
         }
         Ok(out)
     }
+}
+
+/// `x.round().clamp(0.0, 255.0) as u8`, bit for bit, without libm's `roundf` (a call
+/// per channel that was 8 % of a randomized batch's time): truncation, then the half
+/// away from zero. Exact for every f32: beyond ±2^31 the cast saturates, as the clamp
+/// would; NaN gives 0 both ways.
+#[inline(always)]
+fn to_u8(x: f32) -> u8 {
+    let t = x as i32;
+    let frac = x - t as f32;
+    let r = if frac >= 0.5 {
+        t.saturating_add(1)
+    } else if frac <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
+    };
+    r.clamp(0, 255) as u8
 }
 
 impl EffectsProcessor {
@@ -250,6 +274,36 @@ fn gaussian_blur(p: &mut Planes, sigma: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn to_u8_is_round_then_clamp_bit_for_bit() {
+        let reference = |x: f32| x.round().clamp(0.0, 255.0) as u8;
+        let mut specials = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            f32::MIN,
+            -0.0,
+            0.0,
+            0.5,
+            -0.5,
+            0.49999997,
+            254.5,
+            255.49998,
+            255.5,
+            2147483600.0,
+            -2147483600.0,
+            3.0e9,
+        ];
+        // Every f32 from -300 to 600 in steps of 1/64 (ties included), and a sweep of
+        // bit patterns over the whole range.
+        specials.extend((-19_200..38_400).map(|k| k as f32 / 64.0));
+        specials.extend((0..200_000u32).map(|k| f32::from_bits(k.wrapping_mul(21_475))));
+        for x in specials {
+            assert_eq!(to_u8(x), reference(x), "{x:e} ({:#x})", x.to_bits());
+        }
+    }
     use controller::camera::Distortion;
 
     fn cam(w: u32, h: u32) -> Camera {
