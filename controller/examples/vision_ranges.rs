@@ -2,7 +2,8 @@
 //! the CPU ray caster: single-axis sweeps of X, Y, Z and each angle from the rest pose, and
 //! the success rate over random poses of the motion range.
 //!
-//! `cargo run --release -p controller --example vision_ranges -- [--rest-x MM] [--elevation DEG] [--out FILE]`
+//! `cargo run --release -p controller --example vision_ranges -- [--rest-x MM] [--elevation DEG]
+//! [--tire-radius MM] [--tire-width MM] [--rear-track MM] [--random N] [--random-only] [--out FILE]`
 //!
 //! A frame counts as right when `locate` succeeds and the pose is within the paper's
 //! experimental errors (1.5 mm per axis, 0.5°; Fig. 15).
@@ -78,7 +79,19 @@ fn main() {
         elevation_deg: elevation,
         ..Camera::default()
     };
-    let gear = GearGeometry::default();
+    // Other gear geometry within the scene format's ranges (`--tire-radius MM`,
+    // `--tire-width MM`, `--rear-track MM`), to check what was not tuned on.
+    let mut gear = GearGeometry::default();
+    if let Some(v) = arg(&args, "--tire-radius") {
+        gear.tire_radius_mm = v.parse().expect("mm");
+    }
+    if let Some(v) = arg(&args, "--tire-width") {
+        gear.tire_width_mm = v.parse().expect("mm");
+    }
+    if let Some(v) = arg(&args, "--rear-track") {
+        gear.rear_track_mm = v.parse().expect("mm");
+    }
+    gear.validate("gear").expect("a valid gear");
     let rest = DVec3::new(rest_x, 0.0, -111.2);
     let mut loc =
         Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
