@@ -18,7 +18,7 @@
 //! The result says how well the model explains the frame: how many samples found their
 //! edge within [`INLIER_PX`] (per tire too), the RMS of those residuals, and the pose's
 //! standard deviations from the Gauss-Newton normal matrix scaled by the residual
-//! variance (samples taken as independent; they are 4 px apart, beyond the renderer's
+//! variance (samples taken as independent; they are 5 px apart, beyond the renderer's
 //! blur, so this holds for the simulator's frames but underestimates for a blurrier lens).
 
 use glam::{DMat3, DVec2, DVec3};
