@@ -86,6 +86,26 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(det.detect(black_box(&frame))).is_ok())
         });
     }
+    // The shipped wgpu frame of the testbed at rest with its scene's camera, beside which
+    // `benches/opencv/frame_to_pose_opencv.py` times OpenCV's equivalent chain.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let scene: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(root.join("scenes/z-motion.json")).expect("the shipped scene"),
+    )
+    .expect("json");
+    let cam: Camera = serde_json::from_value(scene["camera"].clone()).expect("camera");
+    let gear: GearGeometry = serde_json::from_value(scene["gear"].clone()).expect("gear");
+    let img = image::open(root.join("scenes/frames/rest.png"))
+        .expect("the shipped frame")
+        .into_rgba8();
+    let frame = Frame::from_rgba(&img);
+    let mut loc =
+        Locator::new(cam, gear, VisionConfig::default(), PoseConfig::default()).expect("valid");
+    loc.locate(&frame, None)
+        .expect("the shipped frame holds the gear");
+    group.bench_function("locate/shipped_rest_png", |b| {
+        b.iter(|| black_box(loc.locate(black_box(&frame), None)).is_ok())
+    });
     group.finish();
 }
 
