@@ -111,6 +111,10 @@ enum Command {
         /// BOP split folder of the frames (DIR/SPLIT/000000/).
         #[arg(long, default_value = sim::dataset::DEFAULT_SPLIT)]
         split: String,
+        /// Pinhole frames: the scene's lens distortion left out of the frames and the
+        /// labels alike (cam_K as it is, cam_dist zeros), as an undistorted camera image.
+        #[arg(long)]
+        undistorted: bool,
     },
     /// Fly one closed-loop docking episode: frames rendered every T_s, the controller's
     /// vision, prediction, plan and speed control commanding the chaser, the contacts
@@ -409,9 +413,17 @@ fn run(cli: Cli) -> Result<()> {
             randomize_noise,
             occluded_fraction,
             split,
+            undistorted,
         } => {
             use std::io::IsTerminal;
-            let s = Scene::load(&scene)?;
+            let mut s = Scene::load(&scene)?;
+            if undistorted {
+                // The renderer draws a pinhole image and the lens is applied after it:
+                // without the lens the frames are the ideal undistorted image, and every
+                // label follows the same pinhole camera (the scene's hash changes with it,
+                // so such a dataset never resumes into a distorted one).
+                s.camera.distortion = controller::camera::Distortion::default();
+            }
             let opts = sim::dataset::DatasetOptions {
                 frames,
                 seed,

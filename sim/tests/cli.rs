@@ -1325,3 +1325,63 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
         .count();
     assert_eq!(pngs, 0, "no frame fits");
 }
+
+#[test]
+fn dataset_undistorted_frames_are_the_pinhole_cameras() {
+    // A scene with k1 = -0.25: `--undistorted` frames and labels are those of the same
+    // scene with its lens removed (pixel for pixel), with cam_dist all zeros; without the
+    // flag the lens is in the frame and in cam_dist.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut scene: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(root().join("scenes/compound.json")).expect("scene"))
+            .expect("json");
+    let write = |name: &str, v: &serde_json::Value| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, serde_json::to_vec(v).expect("json")).expect("write");
+        p.display().to_string()
+    };
+    scene["camera"]["distortion"] =
+        serde_json::json!({"k1": -0.25, "k2": 0.0, "p1": 0.0, "p2": 0.0, "k3": 0.0});
+    let lens = write("lens.json", &scene);
+    scene["camera"]["distortion"] =
+        serde_json::json!({"k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0, "k3": 0.0});
+    let pinhole = write("pinhole.json", &scene);
+    let make = |scene: &str, name: &str, flag: Option<&str>| {
+        let out = dir.path().join(name).display().to_string();
+        let mut args = vec![
+            "dataset", scene, "--frames", "1", "--seed", "4", "--out", &out,
+        ];
+        args.extend(flag);
+        let o = docksim(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let scene_dir = dir.path().join(name).join("train_pbr/000000");
+        let cam: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(scene_dir.join("scene_camera.json")).expect("scene_camera"),
+        )
+        .expect("json");
+        let dist: Vec<f64> = cam["0"]["cam_dist"]
+            .as_array()
+            .expect("cam_dist")
+            .iter()
+            .map(|v| v.as_f64().expect("number"))
+            .collect();
+        let rgb = image::open(scene_dir.join("rgb/000000.png"))
+            .expect("rgb")
+            .into_rgba8();
+        (dist, rgb)
+    };
+    let (d_flag, rgb_flag) = make(&lens, "undistorted", Some("--undistorted"));
+    let (d_pin, rgb_pin) = make(&pinhole, "pinhole", None);
+    let (d_lens, rgb_lens) = make(&lens, "lens", None);
+    assert!(d_flag.iter().all(|&v| v == 0.0), "{d_flag:?}");
+    assert_eq!(d_flag, d_pin);
+    assert_eq!(d_lens[0], -0.25, "{d_lens:?}");
+    assert!(
+        rgb_flag == rgb_pin,
+        "the undistorted frame is not the pinhole camera's"
+    );
+    assert!(
+        rgb_flag != rgb_lens,
+        "the lens left no trace in the distorted frame"
+    );
+}
