@@ -274,10 +274,34 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
             ));
         }
     }
-    if !refine::tires_apart(cam, gear, &start, 8.0).map_err(|e| fail("camera", e.to_string()))? {
+    // The first frame is located from scratch (no prior): the vision must find the gear
+    // at the start pose. Checked on the controller's CPU ray caster (2×2 rays a pixel):
+    // tires whose images touch or overlap are no longer refused, as long as the outline
+    // fit explains them.
+    let frame = controller::synthetic::SyntheticFrame {
+        supersample: 2,
+        ..Default::default()
+    }
+    .draw(cam, gear, &start)
+    .map_err(|e| fail("camera", e.to_string()))?;
+    let mut locator = controller::Locator::new(*cam, *gear, scene.vision, scene.pose)
+        .map_err(|e| fail("vision", e.to_string()))?;
+    let found = locator
+        .locate(&controller::vision::Frame::from_rgba(&frame), None)
+        .map_err(|e| {
+            fail(
+                "camera",
+                format!("the vision does not find the gear at the start: {e}"),
+            )
+        })?;
+    let (dp, da) = found.pose().error_to(&start);
+    if dp > 1.5 || da > 0.5 {
         return Err(fail(
             "camera",
-            "two tires' images touch at the start: the vision cannot tell them apart",
+            format!(
+                "the vision finds the gear at the start {dp:.2} mm and {da:.2}° off (more than \
+                 the paper's 1.5 mm and 0.5°)"
+            ),
         ));
     }
 
