@@ -211,6 +211,17 @@ pub enum Method {
     Hypotheses,
 }
 
+impl Method {
+    /// The method's name, as serialized.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tracked => "tracked",
+            Self::Blobs => "blobs",
+            Self::Hypotheses => "hypotheses",
+        }
+    }
+}
+
 /// What the caller knows beyond the frame.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Hints<'a> {
@@ -448,6 +459,23 @@ impl Locator {
             })
     }
 
+    /// The outline fit from one cold-start hypothesis: the fit when it explains the frame
+    /// and is not a pose (or the twin of one) already in `explained`.
+    fn try_hypothesis(
+        &mut self,
+        frame: &Frame<'_>,
+        start: &GearPose,
+        occluders: &[Occluder],
+        explained: &[(PoseFit, Option<Detection>)],
+    ) -> Option<PoseFit> {
+        let f = self
+            .outline_fit(frame, start, HYPOTHESIS_SEARCH_PX, occluders)
+            .ok()?;
+        let fresh = Self::refusal(&f, false).is_none()
+            && !explained.iter().any(|(g, _)| same_pose(&g.pose, &f.pose));
+        fresh.then_some(f)
+    }
+
     /// The cold start's hypotheses (see the module docs). `Err(None)`: no hypothesis
     /// explained the frame.
     fn hypotheses(
@@ -468,25 +496,21 @@ impl Locator {
                 MAX_HYPOTHESES,
             )
         };
-        // (fit, detection)
+        // (fit, detection); a hypothesis that explains nearly every sample settles it.
         let mut explained: Vec<(PoseFit, Option<Detection>)> = Vec::new();
+        let settled =
+            |e: &[(PoseFit, Option<Detection>)]| e.iter().any(|(f, _)| f.inlier_fraction() > 0.97);
         for (_, start) in sweeps {
-            let Ok(f) = self.outline_fit(frame, &start, HYPOTHESIS_SEARCH_PX, occluders) else {
-                continue;
-            };
-            if Self::refusal(&f, false).is_some() {
-                continue;
-            }
-            if !explained.iter().any(|(g, _)| same_pose(&g.pose, &f.pose)) {
+            if let Some(f) = self.try_hypothesis(frame, &start, occluders, &explained) {
                 explained.push((f, None));
             }
-            if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+            if settled(&explained) {
                 break;
             }
         }
         // Then the labellings of the blobs and of the pseudo-tires split off them.
         let mut all: Vec<tires::TireBlob> = blobs.to_vec();
-        let labellings = if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+        let labellings = if settled(&explained) {
             Vec::new()
         } else {
             all.extend_from_slice(self.detector.pieces());
@@ -498,33 +522,19 @@ impl Locator {
             else {
                 continue;
             };
-            for c in cands {
-                if c.pose.roll_deg.abs() > 90.0 {
-                    continue;
-                }
-                let Ok(f) = self.outline_fit(frame, &c.pose, HYPOTHESIS_SEARCH_PX, occluders)
-                else {
-                    continue;
-                };
-                if Self::refusal(&f, false).is_some() {
-                    continue;
-                }
-                if explained.iter().any(|(g, _)| same_pose(&g.pose, &f.pose)) {
-                    continue;
-                }
-                explained.push((
-                    f,
-                    Some(Detection {
+            for c in cands.iter().filter(|c| c.pose.roll_deg.abs() <= 90.0) {
+                if let Some(f) = self.try_hypothesis(frame, &c.pose, occluders, &explained) {
+                    let detection = Detection {
                         tires: order.map(|i| all[i]),
                         keypoints_px,
                         candidates: all.len(),
                         front_merged,
                         threshold,
-                    }),
-                ));
+                    };
+                    explained.push((f, Some(detection)));
+                }
             }
-            // A hypothesis that explains nearly every sample settles it.
-            if explained.iter().any(|(f, _)| f.inlier_fraction() > 0.97) {
+            if settled(&explained) {
                 break;
             }
         }
@@ -534,7 +544,8 @@ impl Locator {
         let Some((best, detection)) = it.next() else {
             return Err(None);
         };
-        if let Some((second, _)) = it.find(|(f, _)| !same_pose(&f.pose, &best.pose))
+        // Every other one is a distinct pose (`try_hypothesis` keeps one of each).
+        if let Some((second, _)) = it.next()
             && score(&second) > score(&best) - 0.03
         {
             let (dp, da) = best.pose.error_to(&second.pose);

@@ -202,11 +202,7 @@ fn frames_csv(rec: &EpisodeRecord) -> String {
             }
             None => out.push_str(",,,,,,"),
         }
-        let method = f.method.map(|m| match m {
-            controller::locate::Method::Tracked => "tracked",
-            controller::locate::Method::Blobs => "blobs",
-            controller::locate::Method::Hypotheses => "hypotheses",
-        });
+        let method = f.method.map(controller::locate::Method::name);
         let _ = write!(
             out,
             ",{},{}",

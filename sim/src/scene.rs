@@ -822,9 +822,15 @@ impl Scene {
     }
 }
 
-/// Every target sinusoid's amplitude scaled by `amp` and frequency by `freq`, the
-/// turbulence with them, as `batch` applies `randomize.amplitude_scale` and
-/// `frequency_scale`.
+impl Scene {
+    /// Every target sinusoid's amplitude scaled by `amp` and frequency by `freq`, the
+    /// turbulence with them, as `batch` applies `randomize.amplitude_scale` and
+    /// `frequency_scale`.
+    pub fn scale_motion(&mut self, amp: f64, freq: f64) {
+        scale_motion_of(self, amp, freq);
+    }
+}
+
 fn scale_motion_of(s: &mut Scene, amp: f64, freq: f64) {
     if let Some(t) = s.target.as_mut() {
         let m = &mut t.motion;

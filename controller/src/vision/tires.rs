@@ -633,24 +633,31 @@ pub(crate) fn label(
             "two labellings fit the gear almost equally (misfits {best:.2} and {second:.2})"
         )));
     }
+    let (order, keypoints) = orient(blobs, [f1, f2, r1, r2])
+        .ok_or_else(|| Error::DegenerateTriangle("A, B and C lie on one image line".into()))?;
+    Ok((order, keypoints, false))
+}
+
+/// Front pair `f1, f2` and rear pair `r1, r2` (indices into `blobs`; `f1 == f2` for a
+/// front pair seen as one blob) in [`crate::gear::TireId::ALL`] order with the keypoints
+/// A, B, C: seen from below, the gear's A→B→C turns with positive image cross product,
+/// and the front tire on B's side is the right one. `None` when A, B and C lie on one
+/// image line.
+fn orient(blobs: &[TireBlob], [f1, f2, r1, r2]: [usize; 4]) -> Option<([usize; 4], [DVec2; 3])> {
     let c = |i: usize| blobs[i].centroid_px;
     let a = 0.5 * (c(f1) + c(f2));
     let cross = (c(r1) - a).perp_dot(c(r2) - a);
     if cross.abs() < 1e-9 {
-        return Err(Error::DegenerateTriangle(
-            "A, B and C lie on one image line".into(),
-        ));
+        return None;
     }
-    // Seen from below, the gear's A→B→C turns with positive image cross product.
     let (b, cc) = if cross > 0.0 { (r1, r2) } else { (r2, r1) };
-    // The front tire on B's side is the right one.
     let side = |i: usize| (c(i) - a).perp_dot(c(b) - a);
     let (fr, fl) = if side(f1) > side(f2) {
         (f1, f2)
     } else {
         (f2, f1)
     };
-    Ok(([fr, fl, b, cc], [a, c(b), c(cc)], false))
+    Some(([fr, fl, b, cc], [a, c(b), c(cc)]))
 }
 
 /// Every labelling of `blobs` that roughly fits the gear, best first: up to `max`
@@ -715,23 +722,10 @@ pub(crate) fn label_ranked(
         }
     }
     ranked.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let c = |i: usize| blobs[i].centroid_px;
     ranked
         .into_iter()
-        .filter_map(|(_, [f1, f2, r1, r2], merged)| {
-            let a = 0.5 * (c(f1) + c(f2));
-            let cross = (c(r1) - a).perp_dot(c(r2) - a);
-            if cross.abs() < 1e-9 {
-                return None;
-            }
-            let (b, cc) = if cross > 0.0 { (r1, r2) } else { (r2, r1) };
-            let side = |i: usize| (c(i) - a).perp_dot(c(b) - a);
-            let (fr, fl) = if side(f1) > side(f2) {
-                (f1, f2)
-            } else {
-                (f2, f1)
-            };
-            Some(([fr, fl, b, cc], [a, c(b), c(cc)], merged))
+        .filter_map(|(_, quad, merged)| {
+            orient(blobs, quad).map(|(order, keypoints)| (order, keypoints, merged))
         })
         .take(max)
         .collect()
@@ -860,14 +854,7 @@ fn label_merged_front(
         return Err(Error::TooFewTires { found: 3 });
     }
     let (r1, r2) = ((m + 1) % 3, (m + 2) % 3);
-    let c = |i: usize| blobs[i].centroid_px;
-    let a = c(m);
-    let cross = (c(r1) - a).perp_dot(c(r2) - a);
-    if cross.abs() < 1e-9 {
-        return Err(Error::DegenerateTriangle(
-            "A, B and C lie on one image line".into(),
-        ));
-    }
-    let (b, cc) = if cross > 0.0 { (r1, r2) } else { (r2, r1) };
-    Ok(([m, m, b, cc], [a, c(b), c(cc)], true))
+    let (order, keypoints) = orient(blobs, [m, m, r1, r2])
+        .ok_or_else(|| Error::DegenerateTriangle("A, B and C lie on one image line".into()))?;
+    Ok((order, keypoints, true))
 }
