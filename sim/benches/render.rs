@@ -34,6 +34,7 @@ fn render(c: &mut Criterion) {
             to_light_cam: DVec3::Z,
             ambient: 1.0,
             diffuse: 0.0,
+            colour: [1.0; 3],
         },
         background: [0.87; 3],
     };

@@ -59,7 +59,9 @@ use crate::check::chaser_home_o3;
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::raycast::{Solid, nearest};
 use crate::render::testbed::tire_id_of;
-use crate::render::{CameraEffects, RenderError, TestbedStyle, View};
+use crate::render::{
+    CameraEffects, Pattern, PatternKind, Prop, PropShape, RenderError, TestbedStyle, View,
+};
 use crate::scene::Scene;
 use crate::world::testbed::{Testbed, TestbedError};
 
@@ -96,7 +98,28 @@ pub struct DatasetOptions {
     pub progress: bool,
     /// BOP split folder the scene goes in (`DIR/SPLIT/000000/`); [`DEFAULT_SPLIT`].
     pub split: String,
+    /// Domain randomization beyond light and noise (materials, backdrop, distractors).
+    pub domain: DomainRandomization,
 }
+
+/// Domain randomization of a dataset's look, in the spirit of BlenderProc and Kubric:
+/// each part off by default, every draw seeded per frame and written in the frame's
+/// `docksim_render` metadata.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct DomainRandomization {
+    /// Tire rubber (albedo 0.04-0.20) and metal, paint and belly albedos and tints.
+    pub materials: bool,
+    /// A textured backdrop (checker, stripes or noise; two colours; feature size
+    /// 20-400 mm) on the ceiling behind the gear, and on the overview's floor.
+    pub backdrop: bool,
+    /// Up to this many distractor objects (boxes and cylinders of 15-120 mm, any colour,
+    /// plain or textured) per frame, anywhere in the camera's view, in front of or
+    /// behind the gear (never inside a tire): occluders in the labels and depth.
+    pub distractors: u32,
+}
+
+/// Most distractors a frame may have (`--distractors`).
+pub const MAX_DISTRACTORS: u32 = 32;
 
 /// The split a dataset goes in unless `--split` names another: BOP's name for
 /// physically-based synthetic training images.
@@ -577,6 +600,17 @@ struct FrameDraw {
     style: TestbedStyle,
     pixel_sigma: f64,
     noise_seed: u64,
+    props: Vec<Prop>,
+}
+
+fn pattern_json(p: &Pattern) -> Value {
+    let kind = match p.kind {
+        PatternKind::None => return Value::Null,
+        PatternKind::Checker => "checker",
+        PatternKind::Stripes => "stripes",
+        PatternKind::Noise => "noise",
+    };
+    json!({ "kind": kind, "scale_mm": p.scale_mm, "colour2": p.colour2 })
 }
 
 impl FrameDraw {
@@ -590,6 +624,27 @@ impl FrameDraw {
             "pixel_sigma_drawn": self.pixel_sigma,
             "noise_seed": self.noise_seed,
             "chaser_raised": self.chaser_o3.is_some(),
+            "light_colour": self.style.light_colour,
+            "materials": {
+                "tire": self.style.tire,
+                "platform": self.style.platform,
+                "rod": self.style.rod,
+                "gripper": self.style.gripper,
+                "belly": self.style.belly,
+                "strut": self.style.strut,
+                "chrome": self.style.chrome,
+                "axle": self.style.axle,
+                "ceiling": self.style.ceiling,
+            },
+            "backdrop": pattern_json(&self.style.backdrop),
+            "distractors": self.props.iter().map(|p| json!({
+                "shape": match p.shape { PropShape::Cube => "box", PropShape::Cylinder => "cylinder" },
+                "centre_nav_mm": p.centre_nav_mm.to_array(),
+                "rotation_nav": p.rot_nav.to_cols_array_2d(),
+                "size_mm": p.size_mm.to_array(),
+                "colour": p.colour,
+                "pattern": pattern_json(&p.pattern),
+            })).collect::<Vec<_>>(),
         })
     }
 }
@@ -642,13 +697,157 @@ fn draw_frame(scene: &Scene, opts: &DatasetOptions, k: u32) -> FrameDraw {
         0.0
     };
     let noise_seed = rng.random_range(0..u64::MAX);
+    // Everything below is drawn after the draws above, so a frame's pose, chaser, light
+    // direction and noise do not depend on which of these are on.
+    if opts.randomize_lighting {
+        // A colour temperature's tint, warm (t > 0) to cool.
+        let t: f32 = rng.random_range(-1.0..1.0);
+        style.light_colour = [1.0 + 0.15 * t, 1.0 - 0.03 * t.abs(), 1.0 - 0.15 * t];
+    }
+    let domain = &opts.domain;
+    if domain.materials {
+        let rubber: f32 = rng.random_range(0.04..0.20);
+        style.tire = std::array::from_fn(|_| rubber * rng.random_range(0.97..1.03f32));
+        for slot in [
+            &mut style.platform,
+            &mut style.rod,
+            &mut style.gripper,
+            &mut style.strut,
+            &mut style.chrome,
+            &mut style.axle,
+        ] {
+            let base = rng.random_range(0.45..0.95f32);
+            *slot = tinted(&mut rng, base);
+        }
+        let belly = rng.random_range(0.35..0.95f32);
+        style.belly = tinted(&mut rng, belly);
+        style.ceiling = rng.random_range(0.6..1.0);
+    }
+    if domain.backdrop {
+        for slot in [&mut style.backdrop, &mut style.floor_pattern] {
+            *slot = random_pattern(&mut rng, 20.0, 400.0, 0.2);
+        }
+    }
+    let count = if domain.distractors > 0 {
+        rng.random_range(0..=domain.distractors)
+    } else {
+        0
+    };
+    let props = (0..count)
+        .filter_map(|_| distractor(&mut rng, scene, &gear))
+        .collect();
     FrameDraw {
         gear,
         chaser_o3,
         style,
         pixel_sigma,
         noise_seed,
+        props,
     }
+}
+
+fn rng_unit(rng: &mut ChaCha8Rng) -> f32 {
+    rng.random_range(0.0..1.0)
+}
+
+/// An albedo `base` with each channel tinted by ±7 %.
+fn tinted(rng: &mut ChaCha8Rng, base: f32) -> [f32; 3] {
+    std::array::from_fn(|_| (base * rng.random_range(0.93..1.07f32)).clamp(0.0, 1.0))
+}
+
+/// A random texture: kind, feature size log-uniform in `[lo_mm, hi_mm]`, a second colour
+/// with channels in `[min_level, 1]`.
+fn random_pattern(rng: &mut ChaCha8Rng, lo_mm: f32, hi_mm: f32, min_level: f32) -> Pattern {
+    let kind = match rng.random_range(0..3u8) {
+        0 => PatternKind::Checker,
+        1 => PatternKind::Stripes,
+        _ => PatternKind::Noise,
+    };
+    let scale_mm = lo_mm * (hi_mm / lo_mm).powf(rng_unit(rng));
+    let colour2 = std::array::from_fn(|_| rng.random_range(min_level..=1.0));
+    Pattern {
+        kind,
+        scale_mm,
+        colour2,
+    }
+}
+
+/// Tries at most this many placements for one distractor before giving it up.
+const DISTRACTOR_TRIES: usize = 16;
+
+/// One distractor in the camera's view (its centre on a ray through the image, 150 mm
+/// from the camera to 1.5× the gear's distance), not overlapping a tire's bounding
+/// sphere nor the camera; `None` when no placement was found.
+fn distractor(rng: &mut ChaCha8Rng, scene: &Scene, gear: &GearPose) -> Option<Prop> {
+    let cam = &scene.camera;
+    let g = &scene.gear;
+    let tire_bound = g.tire_radius_mm.hypot(g.tire_width_mm / 2.0);
+    let tires: Vec<DVec3> = g
+        .tire_centres()
+        .iter()
+        .map(|c| gear.position_mm + gear.gear_to_nav() * *c)
+        .collect();
+    let far = 1.5 * gear.position_mm.length().max(300.0);
+    let shape = if rng.random_range(0..2u8) == 0 {
+        PropShape::Cube
+    } else {
+        PropShape::Cylinder
+    };
+    let size_mm = DVec3::new(
+        rng.random_range(15.0..120.0),
+        rng.random_range(15.0..120.0),
+        rng.random_range(15.0..120.0),
+    );
+    let size_mm = match shape {
+        PropShape::Cube => size_mm,
+        PropShape::Cylinder => DVec3::new(size_mm.x, size_mm.y, size_mm.x),
+    };
+    let bound = size_mm.length() / 2.0;
+    // A uniformly random rotation (Shoemake's method).
+    let (u1, u2, u3): (f64, f64, f64) = (
+        rng.random_range(0.0..1.0),
+        rng.random_range(0.0..1.0),
+        rng.random_range(0.0..1.0),
+    );
+    let tau = std::f64::consts::TAU;
+    let q = glam::DQuat::from_xyzw(
+        (1.0 - u1).sqrt() * (tau * u2).sin(),
+        (1.0 - u1).sqrt() * (tau * u2).cos(),
+        u1.sqrt() * (tau * u3).sin(),
+        u1.sqrt() * (tau * u3).cos(),
+    )
+    .normalize();
+    let colour: [f32; 3] = std::array::from_fn(|_| rng.random_range(0.03..=1.0));
+    let pattern = if rng.random_range(0..2u8) == 0 {
+        Pattern::default()
+    } else {
+        random_pattern(rng, 5.0, 60.0, 0.03)
+    };
+    for _ in 0..DISTRACTOR_TRIES {
+        let u = rng.random_range(0.0..f64::from(cam.width_px));
+        let v = rng.random_range(0.0..f64::from(cam.height_px));
+        let d = rng.random_range(150.0..far);
+        let ray = DVec3::new(
+            (u - cam.cx_px) / cam.fx_px,
+            (v - cam.cy_px) / cam.fy_px,
+            1.0,
+        );
+        let centre = cam.cam_to_nav() * (ray.normalize() * d);
+        let clear_of_tires = tires
+            .iter()
+            .all(|t| (*t - centre).length() > tire_bound + bound + 2.0);
+        if clear_of_tires && centre.length() > bound + 20.0 {
+            return Some(Prop {
+                shape,
+                rot_nav: DMat3::from_quat(q),
+                centre_nav_mm: centre,
+                size_mm,
+                colour,
+                pattern,
+            });
+        }
+    }
+    None
 }
 
 /// Frame `k`'s two label passes (visible, unoccluded) as `generate` renders them, for
@@ -661,6 +860,7 @@ pub fn frame_label_passes(
     let mut source = FrameSource::new(scene, ViewKind::Camera)?;
     let view = View::camera(&scene.camera);
     let d = draw_frame(scene, opts, k);
+    source.set_props(d.props.clone());
     let tb = Testbed::new_posed(
         scene,
         Some(&d.gear),
@@ -696,6 +896,23 @@ pub struct DatasetManifest {
     pub occluded_fraction: f64,
     /// `--split`.
     pub split: String,
+    /// [`RENDER_VERSION`] of the docksim that made it (1 when the manifest has none:
+    /// datasets from before the gear's struts and belly).
+    #[serde(default = "first_render_version")]
+    pub render_version: u32,
+    /// `--randomize-materials`, `--randomize-backdrop`, `--distractors`.
+    #[serde(default)]
+    pub domain: DomainRandomization,
+}
+
+/// What the frames look like, bumped whenever the same scene, seed and options would
+/// render different pixels or labels (so a dataset never resumes into frames of another
+/// look): 2 added the gear's struts, axles and belly, the camera bracket, and the light's
+/// colour under `--randomize-lighting`.
+pub const RENDER_VERSION: u32 = 2;
+
+fn first_render_version() -> u32 {
+    1
 }
 
 /// The manifest's file name.
@@ -754,6 +971,19 @@ fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, String> {
             "holds another dataset (split {}); this one is split {}: use another --out",
             crate::scene::printable(&old.split),
             crate::scene::printable(&m.split)
+        ));
+    }
+    if old != *m && old.render_version != m.render_version {
+        return Err(format!(
+            "holds a dataset rendered by another docksim (render version {}; this one renders \
+             version {}, see `RENDER_VERSION`): its frames would not match; use another --out",
+            old.render_version, m.render_version
+        ));
+    }
+    if old != *m && old.domain != m.domain {
+        return Err(format!(
+            "holds another dataset (domain randomization {:?}); this one is {:?}: use another --out",
+            old.domain, m.domain
         ));
     }
     if old != *m {
@@ -914,6 +1144,12 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         ));
     }
     check_split(&opts.split)?;
+    if opts.domain.distractors > MAX_DISTRACTORS {
+        return Err(DatasetError::Option(format!(
+            "--distractors {} is more than {MAX_DISTRACTORS}",
+            opts.domain.distractors
+        )));
+    }
     crate::check::check(scene)?;
     let manifest = DatasetManifest {
         scene: scene.name.clone(),
@@ -924,6 +1160,8 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         randomize_noise: opts.randomize_noise,
         occluded_fraction: opts.occluded_fraction,
         split: opts.split.clone(),
+        render_version: RENDER_VERSION,
+        domain: opts.domain,
     };
     let output = |reason: String| DatasetError::Output {
         path: opts.out.clone(),
@@ -1072,6 +1310,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                     d.chaser_o3.map(|o| (o, DMat3::IDENTITY)),
                 )?;
                 source.set_style(d.style);
+                source.set_props(d.props.clone());
                 let mut effects = base_effects;
                 effects.pixel_sigma += d.pixel_sigma;
                 source.set_effects(effects);
@@ -1455,6 +1694,8 @@ fn write_dataset_files(
         "randomize_lighting": manifest.randomize_lighting,
         "randomize_noise": manifest.randomize_noise,
         "occluded_fraction": manifest.occluded_fraction,
+        "render_version": manifest.render_version,
+        "domain_randomization": manifest.domain,
         "scene_noise": {
             "pixel_sigma": scene.noise.pixel_sigma,
         },

@@ -6,7 +6,9 @@
 use controller::camera::Camera;
 use image::RgbaImage;
 
-use crate::render::{CameraEffects, EffectsProcessor, RenderError, Renderer, TestbedStyle, View};
+use crate::render::{
+    CameraEffects, EffectsProcessor, Prop, RenderError, Renderer, TestbedStyle, View,
+};
 use crate::scene::Scene;
 use crate::world::testbed::{Testbed, TestbedError};
 
@@ -30,6 +32,7 @@ pub struct FrameSource {
     style: TestbedStyle,
     view: View,
     kind: ViewKind,
+    props: Vec<Prop>,
 }
 
 impl FrameSource {
@@ -59,6 +62,7 @@ impl FrameSource {
             style: TestbedStyle::default(),
             view,
             kind,
+            props: Vec::new(),
         })
     }
 
@@ -70,6 +74,11 @@ impl FrameSource {
     /// Replaces the style (lighting, albedos), e.g. for randomized datasets.
     pub fn set_style(&mut self, style: TestbedStyle) {
         self.style = style;
+    }
+
+    /// Replaces the props (a dataset's distractors) drawn in every pass.
+    pub fn set_props(&mut self, props: Vec<Prop>) {
+        self.props = props;
     }
 
     /// The style in use.
@@ -111,9 +120,13 @@ impl FrameSource {
         };
         let mut subframes = Vec::with_capacity(offsets.len());
         for dt in offsets {
-            let draw = self
-                .renderer
-                .testbed_draw_list(testbed, &self.view, &self.style, dt)?;
+            let draw = self.renderer.testbed_draw_list(
+                testbed,
+                &self.view,
+                &self.style,
+                dt,
+                &self.props,
+            )?;
             subframes.push(self.renderer.render(&self.view.intrinsics, &draw)?);
         }
         match self.kind {
@@ -137,7 +150,7 @@ impl FrameSource {
     ) -> Result<RgbaImage, RenderError> {
         let draw = self
             .renderer
-            .testbed_id_draw_list(testbed, view, occluders)?;
+            .testbed_id_draw_list(testbed, view, occluders, &self.props)?;
         let img = self.renderer.render(&view.intrinsics, &draw)?;
         self.processor.distort_labels(&img, &self.camera)
     }
@@ -149,7 +162,7 @@ impl FrameSource {
         testbed: &Testbed,
         view: &View,
     ) -> Result<Vec<crate::render::raycast::Solid>, RenderError> {
-        self.renderer.testbed_solids(testbed, view)
+        self.renderer.testbed_solids(testbed, view, &self.props)
     }
 }
 

@@ -108,6 +108,19 @@ enum Command {
         /// Fraction of frames with the chaser raised (level), hiding part of the tires.
         #[arg(long, default_value_t = 0.0)]
         occluded_fraction: f64,
+        /// Randomize materials: tire rubber, metal, paint and belly albedos and tints.
+        #[arg(long)]
+        randomize_materials: bool,
+        /// A random textured backdrop (checker, stripes, noise) behind the gear.
+        #[arg(long)]
+        randomize_backdrop: bool,
+        /// Up to N distractor objects per frame (boxes, cylinders; occluders in the labels).
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        distractors: u32,
+        /// All of the randomization at once: lighting (direction, strength, colour),
+        /// noise, materials, backdrop and up to 6 distractors (unless --distractors says).
+        #[arg(long)]
+        domain_randomization: bool,
         /// BOP split folder of the frames (DIR/SPLIT/000000/).
         #[arg(long, default_value = sim::dataset::DEFAULT_SPLIT)]
         split: String,
@@ -414,6 +427,10 @@ fn run(cli: Cli) -> Result<()> {
             occluded_fraction,
             split,
             undistorted,
+            randomize_materials,
+            randomize_backdrop,
+            distractors,
+            domain_randomization,
         } => {
             use std::io::IsTerminal;
             let mut s = Scene::load(&scene)?;
@@ -428,11 +445,20 @@ fn run(cli: Cli) -> Result<()> {
                 frames,
                 seed,
                 out: out.clone(),
-                randomize_lighting,
-                randomize_noise,
+                randomize_lighting: randomize_lighting || domain_randomization,
+                randomize_noise: randomize_noise || domain_randomization,
                 occluded_fraction,
                 progress: std::io::stderr().is_terminal(),
                 split,
+                domain: sim::dataset::DomainRandomization {
+                    materials: randomize_materials || domain_randomization,
+                    backdrop: randomize_backdrop || domain_randomization,
+                    distractors: if domain_randomization && distractors == 0 {
+                        6
+                    } else {
+                        distractors
+                    },
+                },
             };
             let summary = sim::dataset::generate(&s, &opts)
                 .with_context(|| format!("dataset of {}", scene.display()))?;

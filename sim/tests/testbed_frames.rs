@@ -211,6 +211,11 @@ fn motion_blur_smears_a_moving_target() {
     assert_eq!(a.as_raw(), b.as_raw());
 }
 
+/// The most of a tire the gear's own struts and axles hide from the camera when nothing
+/// else stands in front (about twice the 1.8 % measured at rest, for the poses of the
+/// scenes' motion ranges).
+const STRUTS_HIDE_AT_MOST: f64 = 0.04;
+
 #[test]
 fn a_raised_level_chaser_hides_the_rear_tires() {
     let s = scene("z-motion.json");
@@ -230,7 +235,17 @@ fn a_raised_level_chaser_hides_the_rear_tires() {
     let home = placed(&s, &rest, None);
     let seen_home = count(&src.label_pass(&home, &view, true).expect("pass"));
     let all_home = count(&src.label_pass(&home, &view, false).expect("pass"));
-    assert_eq!(seen_home, all_home, "at the start nothing hides a tire");
+    // At the start only the gear's own struts and axles stand in front of a tire (the
+    // front strut and axle in the gap between the front tires, each rear stub axle beside
+    // its tire): measured 0.6 % of each front tire and 1.8 % of each rear one.
+    eprintln!("home: seen {seen_home:?} of {all_home:?}");
+    for k in 0..4 {
+        let hidden = 1.0 - seen_home[k] as f64 / all_home[k] as f64;
+        assert!(
+            hidden < STRUTS_HIDE_AT_MOST,
+            "at the start only the struts hide tire {k}: {hidden}"
+        );
+    }
     // Straight up to 10 mm short of the docking height, level: the mechanism's front edge
     // stands in the sight line to the rear tires.
     let up = c.mechanism.h_ct_mm + c.mechanism.h_c_mm - c.mechanism.h_t_mm - 10.0;
@@ -266,6 +281,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
         occluded_fraction: 0.5,
         progress: false,
         split: sim::dataset::DEFAULT_SPLIT.into(),
+        domain: Default::default(),
     };
     let a = dir.path().join("a");
     let summary = sim::dataset::generate(&s, &opts(a.clone())).expect("dataset");
@@ -379,8 +395,8 @@ fn dataset_labels_match_the_scene_and_repeat() {
             raised += 1;
         } else {
             assert!(
-                (frac - 1.0).abs() < 1e-12,
-                "frame {k}: nothing in front, yet {frac}"
+                frac > 1.0 - STRUTS_HIDE_AT_MOST,
+                "frame {k}: only the struts in front, yet {frac}"
             );
             assert!((3..7).all(|j| label_seen(j) == 2), "frame {k}: {kps:?}");
         }
@@ -437,6 +453,7 @@ fn dataset_into_an_unwritable_folder_is_refused() {
             occluded_fraction: 0.0,
             progress: false,
             split: sim::dataset::DEFAULT_SPLIT.into(),
+            domain: Default::default(),
         },
     )
     .expect_err("must fail");
@@ -624,6 +641,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         occluded_fraction: 0.7,
         progress: false,
         split: "train_pbr".into(),
+        domain: Default::default(),
     };
     sim::dataset::generate(&s, &opts).expect("dataset");
     let sd = out.join("train_pbr/000000");
@@ -859,7 +877,9 @@ fn truncated_gear_follows_bop_gt_info() {
     let n = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
     let (box_a, box_b) = (nums(&a["bbox_obj"]), nums(&b["bbox_obj"]));
     eprintln!("whole {a}\ncut {b}");
-    assert!(n(&a, "px_count_outside") == 0.0 && (n(&a, "visib_fract") - 1.0).abs() < 1e-12);
+    // Whole: nothing outside, only the gear's struts in front.
+    let frac_a = n(&a, "visib_fract");
+    assert!(n(&a, "px_count_outside") == 0.0 && frac_a > 1.0 - STRUTS_HIDE_AT_MOST);
     assert!(
         box_a[0] + box_a[2] < 1279.0,
         "the whole gear is in view: {box_a:?}"
@@ -876,7 +896,10 @@ fn truncated_gear_follows_bop_gt_info() {
     let (all_a, all_b) = (n(&a, "px_count_all"), n(&b, "px_count_all"));
     assert!((all_b / all_a - 1.0).abs() < 0.01, "{all_a} vs {all_b}");
     let frac = n(&b, "visib_fract");
-    assert!(frac < 0.99 && frac > 0.1, "visib_fract {frac}");
+    assert!(
+        frac < frac_a - 0.01 && frac > 0.1,
+        "visib_fract {frac} ({frac_a} whole)"
+    );
     assert!((frac - n(&b, "px_count_visib") / all_b).abs() < 1e-12);
     let vis_b = nums(&b["bbox_visib"]);
     assert!(

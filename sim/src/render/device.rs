@@ -42,6 +42,47 @@ pub struct Instance {
     pub model: [[f32; 4]; 4],
     /// Linear RGB albedo, 0..1.
     pub colour: [f32; 3],
+    /// A procedural texture mixing `colour` with a second albedo (none: plain).
+    pub pattern: Pattern,
+}
+
+/// Which procedural texture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PatternKind {
+    /// Plain: the instance's colour.
+    #[default]
+    None,
+    /// A 3-D checkerboard of `scale_mm` cells.
+    Checker,
+    /// Stripes `scale_mm` apart (a fabric or panel look).
+    Stripes,
+    /// Smooth value noise of feature size `scale_mm`, two octaves (concrete, carpet).
+    Noise,
+}
+
+/// A procedural texture, evaluated per fragment on the camera-frame position (mm): the
+/// camera and the props it textures are still within a frame, so the texture stays on
+/// its surface.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pattern {
+    /// Which texture.
+    pub kind: PatternKind,
+    /// Its feature size, mm (> 0).
+    pub scale_mm: f32,
+    /// The second albedo, linear RGB 0..1.
+    pub colour2: [f32; 3],
+}
+
+impl Pattern {
+    /// Its kind as the shader's code (0 plain, 1 checker, 2 stripes, 3 noise).
+    fn code(&self) -> f32 {
+        match self.kind {
+            PatternKind::None => 0.0,
+            PatternKind::Checker => 1.0,
+            PatternKind::Stripes => 2.0,
+            PatternKind::Noise => 3.0,
+        }
+    }
 }
 
 /// Ambient plus one directional light, Lambertian.
@@ -53,6 +94,8 @@ pub struct Light {
     pub ambient: f64,
     /// Weight of the directional term.
     pub diffuse: f64,
+    /// The light's colour, linear RGB multipliers of both terms ([1, 1, 1]: white).
+    pub colour: [f32; 3],
 }
 
 /// What one frame draws.
@@ -72,6 +115,7 @@ struct Globals {
     proj: [[f32; 4]; 4],
     to_light: [f32; 4],
     shading: [f32; 4],
+    light_colour: [f32; 4],
 }
 
 #[repr(C)]
@@ -79,6 +123,10 @@ struct Globals {
 struct InstanceRaw {
     model: [[f32; 4]; 4],
     colour: [f32; 4],
+    /// Second albedo; w: the pattern's code.
+    colour2: [f32; 4],
+    /// x: 1 / feature size (1/mm).
+    pattern: [f32; 4],
 }
 
 const INSTANCE_SIZE: u64 = std::mem::size_of::<InstanceRaw>() as u64;
@@ -292,7 +340,8 @@ impl Renderer {
         });
         let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
         let instance_attrs = wgpu::vertex_attr_array![
-            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4
+            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4,
+            7 => Float32x4, 8 => Float32x4
         ];
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("docksim"),
@@ -492,14 +541,31 @@ impl Renderer {
                 .iter()
                 .flatten()
                 .chain(&inst.colour)
+                .chain(&inst.pattern.colour2)
                 .all(|v| v.is_finite())
             {
                 return Err(RenderError::NonFinite("instance transform or colour"));
             }
+            let p = inst.pattern;
+            if p.kind != PatternKind::None && !(p.scale_mm.is_finite() && p.scale_mm > 0.0) {
+                return Err(RenderError::NonFinite("pattern scale (must be > 0)"));
+            }
             let c = inst.colour;
+            let c2 = p.colour2;
             raw.push(InstanceRaw {
                 model: inst.model,
                 colour: [c[0], c[1], c[2], 1.0],
+                colour2: [c2[0], c2[1], c2[2], p.code()],
+                pattern: [
+                    if p.kind == PatternKind::None {
+                        0.0
+                    } else {
+                        1.0 / p.scale_mm
+                    },
+                    0.0,
+                    0.0,
+                    0.0,
+                ],
             });
         }
         let l = draw
@@ -520,6 +586,13 @@ impl Renderer {
                 0.0,
                 0.0,
             ],
+            light_colour: {
+                let c = draw.light.colour;
+                if !c.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    return Err(RenderError::NonFinite("light colour (must be ≥ 0)"));
+                }
+                [c[0], c[1], c[2], 1.0]
+            },
         };
         self.queue
             .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));

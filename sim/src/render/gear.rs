@@ -109,12 +109,14 @@ impl Renderer {
             mesh_id: meshes.ceiling,
             model: to_f32_cols(&view_model(camera, DMat3::IDENTITY, above)),
             colour: [style.ceiling; 3],
+            pattern: Default::default(),
         });
         for centre in gear.tire_centres() {
             instances.push(Instance {
                 mesh_id: meshes.tire,
                 model: to_f32_cols(&tire_model(camera, pose, centre)),
                 colour: [style.tire; 3],
+                pattern: Default::default(),
             });
         }
         let to_light_nav = -style
@@ -131,6 +133,7 @@ impl Renderer {
                 to_light_cam: camera.nav_to_cam() * to_light_nav,
                 ambient: style.ambient,
                 diffuse: style.diffuse,
+                colour: [1.0; 3],
             },
             background: [background; 3],
         })

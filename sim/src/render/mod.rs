@@ -17,9 +17,9 @@ pub mod readback;
 pub mod testbed;
 
 pub use camera::{projection, tire_model, view_model};
-pub use device::{DrawList, Instance, Light, MeshId, Renderer};
+pub use device::{DrawList, Instance, Light, MeshId, Pattern, PatternKind, Renderer};
 pub use effects::{CameraEffects, EffectsProcessor};
 pub use error::RenderError;
 pub use gear::GearStyle;
 pub use mesh::Mesh;
-pub use testbed::{TestbedStyle, View};
+pub use testbed::{Prop, PropShape, TestbedStyle, View};

@@ -1,5 +1,6 @@
 // docksim's one pipeline: instances of meshes in the camera frame (mm), the pinhole
-// projection of `camera.rs`, ambient + one directional Lambertian light, two-sided.
+// projection of `camera.rs`, ambient + one directional Lambertian light (coloured),
+// two-sided, and optional procedural textures (datasets' domain randomization).
 
 struct Globals {
     // Camera frame → clip space.
@@ -8,6 +9,8 @@ struct Globals {
     to_light: vec4<f32>,
     // x: ambient, y: diffuse weight.
     shading: vec4<f32>,
+    // The light's colour (rgb multipliers; w unused).
+    light_colour: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -20,6 +23,10 @@ struct VertexIn {
     @location(4) m2: vec4<f32>,
     @location(5) m3: vec4<f32>,
     @location(6) colour: vec4<f32>,
+    // Second albedo; w: pattern code (0 plain, 1 checker, 2 stripes, 3 noise).
+    @location(7) colour2: vec4<f32>,
+    // x: 1 / feature size (1/mm).
+    @location(8) pattern: vec4<f32>,
 };
 
 struct VertexOut {
@@ -29,6 +36,12 @@ struct VertexOut {
     // smooth on the round ones, and the fragment stage only writes the colour: a
     // software rasterizer's cost is per fragment.
     @location(0) colour: vec3<f32>,
+    // The second albedo lit the same way, and the camera-frame position (mm) the
+    // pattern is evaluated at.
+    @location(1) colour2: vec3<f32>,
+    @location(2) local: vec3<f32>,
+    // x: pattern code, y: 1 / feature size.
+    @location(3) @interpolate(flat) pattern: vec2<f32>,
 };
 
 @vertex
@@ -42,13 +55,54 @@ fn vs_main(v: VertexIn) -> VertexOut {
     }
     let lambert = max(dot(n, g.to_light.xyz), 0.0);
     let shade = g.shading.x + g.shading.y * lambert;
+    let light = g.light_colour.rgb;
     var out: VertexOut;
     out.clip = g.proj * p;
-    out.colour = clamp(v.colour.rgb * shade, vec3<f32>(0.0), vec3<f32>(1.0));
+    out.colour = clamp(v.colour.rgb * shade * light, vec3<f32>(0.0), vec3<f32>(1.0));
+    out.colour2 = clamp(v.colour2.rgb * shade * light, vec3<f32>(0.0), vec3<f32>(1.0));
+    out.local = p.xyz;
+    out.pattern = vec2<f32>(v.colour2.w, v.pattern.x);
     return out;
+}
+
+// A hash of an integer lattice point to 0..1 (integer arithmetic: the same on every
+// adapter).
+fn hash3(c: vec3<f32>) -> f32 {
+    let i = vec3<i32>(c);
+    var h = u32(i.x) * 73856093u ^ u32(i.y) * 19349663u ^ u32(i.z) * 83492791u;
+    h = (h ^ (h >> 16u)) * 2246822519u;
+    h = (h ^ (h >> 13u)) * 3266489917u;
+    h = h ^ (h >> 16u);
+    return f32(h & 0xffffffu) / 16777215.0;
+}
+
+// Trilinear value noise at q (lattice units), smoothstepped.
+fn value_noise(q: vec3<f32>) -> f32 {
+    let c = floor(q);
+    let f = q - c;
+    let u = f * f * (3.0 - 2.0 * f);
+    let x00 = mix(hash3(c), hash3(c + vec3<f32>(1.0, 0.0, 0.0)), u.x);
+    let x10 = mix(hash3(c + vec3<f32>(0.0, 1.0, 0.0)), hash3(c + vec3<f32>(1.0, 1.0, 0.0)), u.x);
+    let x01 = mix(hash3(c + vec3<f32>(0.0, 0.0, 1.0)), hash3(c + vec3<f32>(1.0, 0.0, 1.0)), u.x);
+    let x11 = mix(hash3(c + vec3<f32>(0.0, 1.0, 1.0)), hash3(c + vec3<f32>(1.0, 1.0, 1.0)), u.x);
+    return mix(mix(x00, x10, u.y), mix(x01, x11, u.y), u.z);
 }
 
 @fragment
 fn fs_main(f: VertexOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(f.colour, 1.0);
+    let kind = f.pattern.x;
+    if kind < 0.5 {
+        return vec4<f32>(f.colour, 1.0);
+    }
+    let q = f.local * f.pattern.y;
+    var t = 0.0;
+    if kind < 1.5 {
+        let c = floor(q);
+        t = abs(c.x + c.y + c.z) % 2.0;
+    } else if kind < 2.5 {
+        t = step(0.5, fract(q.x + 0.37 * q.y + 0.21 * q.z));
+    } else {
+        t = clamp(0.65 * value_noise(q) + 0.35 * value_noise(q * 4.0 + 17.0), 0.0, 1.0);
+    }
+    return vec4<f32>(mix(f.colour, f.colour2, t), 1.0);
 }

@@ -16,11 +16,12 @@ use image::RgbaImage;
 use rapier3d::prelude::RigidBodyHandle;
 
 use super::camera::to_f32_cols;
-use super::device::{DrawList, Instance, Light, MeshId, Renderer};
+use super::device::{DrawList, Instance, Light, MeshId, Pattern, PatternKind, Renderer};
 use super::error::RenderError;
 use super::gear::TIRE_SEGMENTS;
 use super::mesh::Mesh;
 use crate::world::contacts::ColliderRole;
+use crate::world::gear_parts::GearPart;
 use crate::world::testbed::{Testbed, world_to_nav_mm};
 
 /// Facets around a platform cylinder or rod (not measured by the vision).
@@ -118,6 +119,16 @@ pub struct TestbedStyle {
     pub rod: [f32; 3],
     /// The gripper's cradles and mechanism frame.
     pub gripper: [f32; 3],
+    /// The aircraft's belly panel above the gear (white-grey paint).
+    pub belly: [f32; 3],
+    /// The gear's oleo struts' outer cylinders (painted).
+    pub strut: [f32; 3],
+    /// The struts' chrome pistons.
+    pub chrome: [f32; 3],
+    /// The axles.
+    pub axle: [f32; 3],
+    /// The camera's bracket (dark anodised).
+    pub bracket: [f32; 3],
     /// Ceiling albedo (and, lit, the camera view's background).
     pub ceiling: f32,
     /// Floor albedo (overview only).
@@ -132,6 +143,13 @@ pub struct TestbedStyle {
     pub ambient: f64,
     /// Directional weight.
     pub diffuse: f64,
+    /// The light's colour (linear RGB multipliers; white [1, 1, 1]).
+    pub light_colour: [f32; 3],
+    /// A texture on the ceiling (the camera view's backdrop); when set, the camera view
+    /// draws the ceiling plane instead of its uniform shade.
+    pub backdrop: Pattern,
+    /// A texture on the floor (overview).
+    pub floor_pattern: Pattern,
 }
 
 impl Default for TestbedStyle {
@@ -141,14 +159,50 @@ impl Default for TestbedStyle {
             platform: [0.85, 0.86, 0.88],
             rod: [0.92; 3],
             gripper: [0.80, 0.80, 0.78],
+            belly: [0.78, 0.79, 0.80],
+            strut: [0.70, 0.70, 0.72],
+            chrome: [0.85, 0.86, 0.88],
+            axle: [0.60, 0.60, 0.62],
+            bracket: [0.30, 0.30, 0.33],
             ceiling: 0.9,
             floor: [0.62, 0.6, 0.56],
             ceiling_above_mm: 300.0,
             light_dir_nav: DVec3::new(0.3, 0.2, -1.0),
             ambient: 0.35,
             diffuse: 0.65,
+            light_colour: [1.0; 3],
+            backdrop: Pattern::default(),
+            floor_pattern: Pattern::default(),
         }
     }
+}
+
+/// The shape of a [`Prop`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PropShape {
+    /// A box.
+    Cube,
+    /// A cylinder along the prop's own y axis.
+    Cylinder,
+}
+
+/// An object in the scene that is not part of the testbed (a dataset's distractor): drawn,
+/// hiding what is behind it, and an occluder in the label passes and depth; not in the
+/// physics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prop {
+    /// Its shape.
+    pub shape: PropShape,
+    /// Prop axes → O1.
+    pub rot_nav: DMat3,
+    /// Its centre, O1, mm.
+    pub centre_nav_mm: DVec3,
+    /// Its size along its own axes, mm (a cylinder: diameter, length, diameter).
+    pub size_mm: DVec3,
+    /// Albedo, linear RGB.
+    pub colour: [f32; 3],
+    /// Its texture.
+    pub pattern: Pattern,
 }
 
 impl TestbedStyle {
@@ -157,6 +211,15 @@ impl TestbedStyle {
         let to_light = -self.light_dir_nav.normalize_or_zero();
         let lit = self.ambient + self.diffuse * to_light.dot(DVec3::Z).max(0.0);
         (f64::from(self.ceiling) * lit).clamp(0.0, 1.0) as f32
+    }
+
+    /// The camera view's background: the ceiling's shade in the light's colour.
+    fn background(&self) -> [f32; 3] {
+        let shade = self.ceiling_shade();
+        if self.light_colour == [1.0; 3] {
+            return [shade; 3];
+        }
+        self.light_colour.map(|c| (shade * c).clamp(0.0, 1.0))
     }
 }
 
@@ -197,20 +260,22 @@ impl Renderer {
         view: &View,
         style: &TestbedStyle,
         rewind_s: f64,
+        props: &[Prop],
     ) -> Result<DrawList, RenderError> {
-        self.paint_testbed(testbed, view, Paint::Shaded(style), rewind_s)
+        self.paint_testbed(testbed, view, Paint::Shaded(style), rewind_s, props)
     }
 
     /// A label pass of `testbed` from `view`: tire k flat in [`tire_id_colour`]`(k)`,
     /// every other body flat black when `occluders` (so it hides what is behind it) or
-    /// left out, on black. Read the frame with [`tire_id_of`].
+    /// left out, on black (`props` likewise). Read the frame with [`tire_id_of`].
     pub fn testbed_id_draw_list(
         &mut self,
         testbed: &Testbed,
         view: &View,
         occluders: bool,
+        props: &[Prop],
     ) -> Result<DrawList, RenderError> {
-        self.paint_testbed(testbed, view, Paint::TireIds { occluders }, 0.0)
+        self.paint_testbed(testbed, view, Paint::TireIds { occluders }, 0.0, props)
     }
 
     /// The solids of the label pass with occluders (every collider and piston rod
@@ -219,9 +284,10 @@ impl Renderer {
         &mut self,
         testbed: &Testbed,
         view: &View,
+        props: &[Prop],
     ) -> Result<Vec<super::raycast::Solid>, RenderError> {
         use super::raycast::{Solid, SolidShape};
-        let draw = self.testbed_id_draw_list(testbed, view, true)?;
+        let draw = self.testbed_id_draw_list(testbed, view, true, props)?;
         let kinds: HashMap<MeshId, UnitMesh> = self
             .unit_meshes
             .iter()
@@ -249,6 +315,7 @@ impl Renderer {
         view: &View,
         paint: Paint<'_>,
         rewind_s: f64,
+        props: &[Prop],
     ) -> Result<DrawList, RenderError> {
         let style = match paint {
             Paint::Shaded(s) => *s,
@@ -299,6 +366,13 @@ impl Renderer {
                     other(style.platform)
                 }
                 ColliderRole::Cradle(_) | ColliderRole::Mechanism => other(style.gripper),
+                ColliderRole::GearStructure(part) => other(match part {
+                    GearPart::Belly => style.belly,
+                    GearPart::Strut => style.strut,
+                    GearPart::Piston => style.chrome,
+                    GearPart::Axle => style.axle,
+                }),
+                ColliderRole::CameraMount => other(style.bracket),
                 ColliderRole::Keypoint(_) | ColliderRole::Zone(_) => None,
             };
             let Some(colour) = colour else {
@@ -328,6 +402,35 @@ impl Renderer {
                 mesh_id: self.unit_mesh(mesh)?,
                 model: to_f32_cols(&view.model(rot, origin, scale)),
                 colour,
+                pattern: Default::default(),
+            });
+        }
+        // Props: still, in O1.
+        for prop in props {
+            let Some(colour) = other(prop.colour) else {
+                continue;
+            };
+            if !(prop.size_mm.is_finite() && prop.size_mm.min_element() > 0.0) {
+                return Err(RenderError::NonFinite("prop size (must be > 0)"));
+            }
+            let mesh = match prop.shape {
+                PropShape::Cube => UnitMesh::Cube,
+                PropShape::Cylinder => UnitMesh::Cylinder(PART_SEGMENTS),
+            };
+            // The unit cylinder has radius 1: half its diameter across.
+            let scale = match prop.shape {
+                PropShape::Cube => prop.size_mm,
+                PropShape::Cylinder => prop.size_mm * DVec3::new(0.5, 1.0, 0.5),
+            };
+            instances.push(Instance {
+                mesh_id: self.unit_mesh(mesh)?,
+                model: to_f32_cols(&view.model(prop.rot_nav, prop.centre_nav_mm, scale)),
+                colour,
+                pattern: if ids {
+                    Pattern::default()
+                } else {
+                    prop.pattern
+                },
             });
         }
         // Piston rods: from each leg's base joint to its top joint.
@@ -359,11 +462,13 @@ impl Renderer {
                         DVec3::new(radius, len, radius),
                     )),
                     colour: rod_colour.unwrap_or_default(),
+                    pattern: Default::default(),
                 });
             }
         }
         let target_base_z = crate::check::target_base(testbed.target_config()).z;
-        if view.ceiling && !ids {
+        let backdrop = style.backdrop.kind != PatternKind::None;
+        if (view.ceiling || backdrop) && !ids {
             let quad = self.unit_mesh(UnitMesh::Quad)?;
             let z = target_base_z - style.ceiling_above_mm;
             instances.push(Instance {
@@ -374,6 +479,7 @@ impl Renderer {
                     DVec3::new(20_000.0, 20_000.0, 1.0),
                 )),
                 colour: [style.ceiling; 3],
+                pattern: style.backdrop,
             });
         }
         if view.floor && !ids {
@@ -388,6 +494,7 @@ impl Renderer {
                     DVec3::new(20_000.0, 20_000.0, 1.0),
                 )),
                 colour: style.floor,
+                pattern: style.floor_pattern,
             });
             // The navigation camera: a small dark body at O1 looking along its axis.
             let cam_to_nav = view.marker_cam_to_nav;
@@ -399,6 +506,7 @@ impl Renderer {
                     DVec3::new(40.0, 40.0, 60.0),
                 )),
                 colour: [0.15, 0.15, 0.2],
+                pattern: Default::default(),
             });
         }
         let to_light_nav = -view
@@ -411,7 +519,7 @@ impl Renderer {
         } else if view.ceiling {
             [0.75, 0.8, 0.85]
         } else {
-            [style.ceiling_shade(); 3]
+            style.background()
         };
         let (ambient, diffuse) = if ids {
             (1.0, 0.0)
@@ -424,6 +532,7 @@ impl Renderer {
                 to_light_cam: view.nav_to_cam * to_light_nav,
                 ambient,
                 diffuse,
+                colour: if ids { [1.0; 3] } else { style.light_colour },
             },
             background,
         })
@@ -436,7 +545,7 @@ impl Renderer {
         view: &View,
         style: &TestbedStyle,
     ) -> Result<RgbaImage, RenderError> {
-        let draw = self.testbed_draw_list(testbed, view, style, 0.0)?;
+        let draw = self.testbed_draw_list(testbed, view, style, 0.0, &[])?;
         self.render(&view.intrinsics, &draw)
     }
 }

@@ -53,14 +53,19 @@ pub enum ColliderRole {
     Mechanism,
     /// A collider of the chaser platform (plates, legs).
     ChaserPlatform,
+    /// The gear's structure around the tires: belly, struts, axles
+    /// ([`crate::world::gear_parts`]).
+    GearStructure(super::gear_parts::GearPart),
+    /// The navigation camera's bracket on the chaser's base (fixed).
+    CameraMount,
 }
 
 impl ColliderRole {
-    /// The target side: tires, keypoint markers, the target platform.
+    /// The target side: tires, keypoint markers, the gear's structure, the target platform.
     pub fn is_target_side(self) -> bool {
         matches!(
             self,
-            Self::Tire(_) | Self::Keypoint(_) | Self::TargetPlatform
+            Self::Tire(_) | Self::Keypoint(_) | Self::TargetPlatform | Self::GearStructure(_)
         )
     }
 }

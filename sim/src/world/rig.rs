@@ -118,6 +118,10 @@ use super::stewart::{
     LegCommand, LimitEvent, LimitKind, PlatformPose, StewartError, StewartGeometry, solve6,
 };
 
+/// Thickness of the top plate's collider, mm: it spans 0..this along the top body's z
+/// (toward the payload).
+pub const PLATE_THICKNESS_MM: f64 = 10.0;
+
 /// Millimetres per metre: the scene speaks mm, Rapier m.
 pub const MM_PER_M: f64 = 1000.0;
 
@@ -622,7 +626,11 @@ impl StewartRig {
                 bodies,
             ));
             collider_handles.push(colliders.insert_with_parent(
-                disc(geometry.top_radius_mm + 20.0, 10.0, 5.0),
+                disc(
+                    geometry.top_radius_mm + 20.0,
+                    PLATE_THICKNESS_MM,
+                    PLATE_THICKNESS_MM / 2.0,
+                ),
                 top,
                 bodies,
             ));

@@ -61,7 +61,8 @@ use rapier3d::prelude::{
 };
 
 use super::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
-use super::rig::{MM_PER_M, PhysicsTiming, RigConfig, RigMount, StewartRig};
+use super::gear_parts::{self, PartShape};
+use super::rig::{MM_PER_M, PLATE_THICKNESS_MM, PhysicsTiming, RigConfig, RigMount, StewartRig};
 use super::stewart::{LegCommand, PlatformPose, StewartError};
 use crate::check::{
     chaser_base_to_nav, chaser_home_o3, chaser_platform_pose, target_base, target_platform_pose,
@@ -81,6 +82,12 @@ const V_FACE_MARGIN_MM: f64 = 1.5;
 const MECHANISM_SLAB_MM: f64 = 4.0;
 /// Thickness (along X) of the mechanism's front wall, mm.
 const MECHANISM_WALL_MM: f64 = 10.0;
+
+/// Half-width of the camera bracket's post and foot, mm.
+const CAMERA_POST_HALF_MM: f64 = 15.0;
+/// Top of the camera bracket's post below O1 (Z1 down), mm: just under the camera body
+/// the overview draws at O1.
+const CAMERA_POST_TOP_MM: f64 = 32.0;
 
 /// Radius of the keypoint marker balls, mm.
 const MARKER_RADIUS_MM: f64 = 0.25;
@@ -395,6 +402,47 @@ impl Testbed {
             )
         });
 
+        // The gear's structure (belly, struts, axles), after the tires and markers so that
+        // their handles, and everything that follows their order, stay as they were.
+        for part in gear_parts::gear_structure(gear, target_cfg.gear_drop_mm, PLATE_THICKNESS_MM) {
+            let (builder, rotation) = match part.shape {
+                PartShape::Cylinder {
+                    radius_mm,
+                    half_length_mm,
+                    along_y,
+                } => (
+                    ColliderBuilder::cylinder(
+                        (half_length_mm / MM_PER_M) as f32,
+                        (radius_mm / MM_PER_M) as f32,
+                    ),
+                    // Parry's cylinders are along y; a strut's is z.
+                    if along_y {
+                        Quat::IDENTITY
+                    } else {
+                        Quat::from_rotation_x(std::f32::consts::FRAC_PI_2)
+                    },
+                ),
+                PartShape::Cuboid { half_mm } => {
+                    let h = (half_mm / MM_PER_M).as_vec3();
+                    (ColliderBuilder::cuboid(h.x, h.y, h.z), Quat::IDENTITY)
+                }
+            };
+            let c = builder
+                .position(Pose::from_parts(to_m(part.centre_mm), rotation))
+                .density(0.0)
+                .collision_groups(groups(GEAR_GROUP, CHASER_GROUP | GRIPPER_GROUP))
+                .active_events(events)
+                .build();
+            attach(
+                &mut world,
+                &mut names,
+                c,
+                target.top(),
+                format!("target.gear.{}", part.name),
+                ColliderRole::GearStructure(part.part),
+            );
+        }
+
         // The gripper, on the chaser top body: p_top = Rx(π)·p_O3 + (0, 0, height).
         let g = &chaser_cfg.gripper;
         let h_t = chaser_cfg.mechanism.h_t_mm;
@@ -545,6 +593,60 @@ impl Testbed {
                 chaser.top(),
                 format!("chaser.gripper.{part}"),
                 ColliderRole::Mechanism,
+            );
+        }
+
+        // The navigation camera's bracket (paper II-B: the camera is fixed at the front of
+        // the chaser platform): a post from the chaser's base plane up to just under the
+        // camera at O1, and a foot along the floor to the base plate's rim. Fixed with the
+        // base; it collides with the gear only (never reached in a docking).
+        let base_nav = DVec3::from_array(chaser_cfg.base_position_mm);
+        let to_base = chaser_base_to_nav().transpose();
+        let rim = chaser_cfg.platform.base_radius_mm + 20.0;
+        let floor = base_nav.z;
+        let mut bracket = vec![(
+            "camera_post",
+            DVec3::new(0.0, 0.0, (CAMERA_POST_TOP_MM + floor) / 2.0),
+            DVec3::new(
+                CAMERA_POST_HALF_MM,
+                CAMERA_POST_HALF_MM,
+                (floor - CAMERA_POST_TOP_MM) / 2.0,
+            ),
+            DVec3::X,
+        )];
+        let reach = base_nav.truncate().length() - rim + 10.0;
+        if reach > CAMERA_POST_HALF_MM {
+            let d = base_nav.truncate().normalize().extend(0.0);
+            bracket.push((
+                "camera_foot",
+                d * (reach / 2.0) + DVec3::Z * (floor - 5.0),
+                DVec3::new(reach / 2.0, CAMERA_POST_HALF_MM, 5.0),
+                d,
+            ));
+        }
+        for (part, centre_nav, half, x_dir) in bracket {
+            if !(half.min_element() > 0.0 && centre_nav.is_finite()) {
+                continue;
+            }
+            // The box's x along `x_dir` (horizontal), z along Z1; in the base frame.
+            let rot_nav = DMat3::from_cols(x_dir, DVec3::Z.cross(x_dir), DVec3::Z);
+            let rot = DQuat::from_mat3(&(to_base * rot_nav)).as_quat();
+            let h = (half / MM_PER_M).as_vec3();
+            let c = ColliderBuilder::cuboid(h.x, h.y, h.z)
+                .position(Pose::from_parts(
+                    to_m(to_base * (centre_nav - base_nav)),
+                    rot,
+                ))
+                .density(0.0)
+                .collision_groups(groups(CHASER_GROUP, GEAR_GROUP))
+                .build();
+            attach(
+                &mut world,
+                &mut names,
+                c,
+                chaser.base(),
+                format!("chaser.{part}"),
+                ColliderRole::CameraMount,
             );
         }
 
