@@ -1708,21 +1708,49 @@ fn write_dataset_files(
     write_json(&opts.out.join("dataset_info.json"), &info)
 }
 
+/// The options of `opts` as `docksim dataset` flags (after `--split`).
+fn regenerate_flags(opts: &DatasetOptions) -> String {
+    let mut f = String::new();
+    if opts.randomize_lighting {
+        f.push_str(" --randomize-lighting");
+    }
+    if opts.randomize_noise {
+        f.push_str(" --randomize-noise");
+    }
+    if opts.occluded_fraction > 0.0 {
+        f.push_str(&format!(" --occluded-fraction {}", opts.occluded_fraction));
+    }
+    if opts.domain.materials {
+        f.push_str(" --randomize-materials");
+    }
+    if opts.domain.backdrop {
+        f.push_str(" --randomize-backdrop");
+    }
+    if opts.domain.distractors > 0 {
+        f.push_str(&format!(" --distractors {}", opts.domain.distractors));
+    }
+    f
+}
+
 fn dataset_readme(scene: &Scene, opts: &DatasetOptions) -> String {
     format!(
         r#"# docksim synthetic dataset
 
 Scene `{name}`, {frames} frames, master seed {seed}; regenerate with
-`docksim dataset SCENE --frames {frames} --seed {seed} --split {split} --out DIR` (same seed, same files).
+`docksim dataset SCENE --frames {frames} --seed {seed} --split {split}{flags} --out DIR` (same seed, same files).
 Frame k draws its randomness from ChaCha8(seed) stream k.
 
 ## What a frame shows
-The testbed rendered by wgpu through the navigation camera (scene `camera`): the gear's
-four tires on the target platform, both Stewart platforms, the gripper. The target is placed
+The testbed rendered by wgpu through the navigation camera (scene `camera`): the landing
+gear (four tires, their oleo struts and axles, the aircraft's belly panel) on the target
+platform, both Stewart platforms, the gripper. The object labelled is the four tires (the
+model in `models/`); struts, axles, belly, the chaser and any distractor are occluders in
+`mask_visib`, `visib_fract` and depth. The target is placed
 at a pose drawn uniformly within ± the scene's motion excursion on each axis about its rest
 pose; in a fraction {occ} of the frames the chaser stands raised and level (the path the
 chase plan avoids) and may hide tires. Lighting randomized: {light}; extra pixel noise
-randomized: {noise}. Camera effects of the scene's `noise` section apply.
+randomized: {noise}. Domain randomization: materials {materials}, backdrop {backdrop},
+up to {distractors} distractors a frame. Camera effects of the scene's `noise` section apply.
 
 ## Files
 - `dataset.json`: the manifest (resume key). `dataset_info.json`: the same with the
@@ -1754,7 +1782,10 @@ randomized: {noise}. Camera effects of the scene's `noise` section apply.
 - `scene_camera.json`'s `docksim_render` (per frame): what was drawn for the frame's look:
   `light_dir_nav` (the direction the light travels, O1), `ambient`, `diffuse`,
   `pixel_sigma` (the noise σ in grey levels, the scene's plus `pixel_sigma_drawn`),
-  `noise_seed`, `chaser_raised`.
+  `noise_seed`, `chaser_raised`, `light_colour` (RGB multipliers), `materials` (every
+  albedo, linear RGB), `backdrop` (null or `kind`, `scale_mm`, `colour2`), `distractors`
+  (each one's `shape`, `centre_nav_mm`, `rotation_nav` (columns), `size_mm`, `colour`,
+  `pattern`).
 - Depth (`depth/`, 16-bit PNG): value × `depth_scale` ({depth_scale}) = the z coordinate in
   mm (BOP's convention: depth, not range) of the nearest surface through the pixel's centre,
   at every pixel of the gear's unoccluded silhouette (`mask`): the tire where it is seen,
@@ -1812,6 +1843,10 @@ again resumes it, and the BOP and COCO files are written when every frame is com
         occ = opts.occluded_fraction,
         light = opts.randomize_lighting,
         noise = opts.randomize_noise,
+        materials = opts.domain.materials,
+        backdrop = opts.domain.backdrop,
+        distractors = opts.domain.distractors,
+        flags = regenerate_flags(opts),
         lambda = scene.camera.elevation_deg,
         kps = KEYPOINT_NAMES.join(", "),
         version = env!("CARGO_PKG_VERSION"),

@@ -641,10 +641,33 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         occluded_fraction: 0.7,
         progress: false,
         split: "train_pbr".into(),
-        domain: Default::default(),
+        // Distractors, textures and materials: their pixels must follow the labels too.
+        domain: sim::dataset::DomainRandomization {
+            materials: true,
+            backdrop: true,
+            distractors: 8,
+        },
     };
     sim::dataset::generate(&s, &opts).expect("dataset");
     let sd = out.join("train_pbr/000000");
+    // Seeded: the same options elsewhere give the same frames, byte for byte.
+    let again = dir.path().join("again");
+    sim::dataset::generate(
+        &s,
+        &sim::dataset::DatasetOptions {
+            out: again.clone(),
+            ..opts.clone()
+        },
+    )
+    .expect("dataset again");
+    for k in 0..3 {
+        let rel = format!("train_pbr/000000/rgb/{k:06}.png");
+        let (a, b) = (
+            std::fs::read(out.join(&rel)),
+            std::fs::read(again.join(&rel)),
+        );
+        assert!(a.expect("rgb") == b.expect("rgb again"), "{rel} differs");
+    }
     let cams = read_json(&sd.join("scene_camera.json"));
     let gts = read_json(&sd.join("scene_gt.json"));
     let infos = read_json(&sd.join("scene_gt_info.json"));
@@ -708,6 +731,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
     let (wpx, hpx) = (s.camera.width_px as usize, s.camera.height_px as usize);
     let anns = coco["annotations"].as_array().expect("anns");
     let mut occluded_px = 0;
+    let mut distractors = 0;
     for k in 0..3u32 {
         let key = k.to_string();
         let cam = &cams[&key];
@@ -723,6 +747,12 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
             k3: dist[4],
         };
         assert_eq!(lens, s.camera.distortion);
+        // What was drawn is in the metadata: every distractor, the materials.
+        let render = &cam["docksim_render"];
+        let drawn = render["distractors"].as_array().expect("distractors");
+        assert!(drawn.len() <= 8);
+        distractors += drawn.len();
+        assert!(render["materials"]["tire"].is_array() && render["backdrop"].is_object());
         let scale = f(&cam["depth_scale"]);
         let gt = &gts[&key][0];
         let (rm, tv) = (nums(&gt["cam_R_m2c"]), nums(&gt["cam_t_m2c"]));
@@ -836,6 +866,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         assert_eq!(ann["area"].as_u64(), info["px_count_visib"].as_u64());
     }
     assert!(occluded_px > 100, "no hidden pixel checked ({occluded_px})");
+    assert!(distractors > 0, "no distractor drawn in 3 frames");
     let cat = &coco["categories"][0];
     assert_eq!(cat["kpt_oks_sigmas"].as_array().expect("sigmas").len(), 7);
 }
