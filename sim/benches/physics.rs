@@ -8,7 +8,6 @@ use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::Scene;
-use sim::world::testbed::Testbed;
 
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/z-motion.json");
 
@@ -17,7 +16,7 @@ fn physics(c: &mut Criterion) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
-    let new = || match Testbed::new(&scene) {
+    let new = || match scene.testbed() {
         Ok(t) => t,
         Err(e) => panic!("{e}"),
     };

@@ -70,7 +70,7 @@ fn testbed(c: &mut Criterion) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
-    let tb = match sim::world::testbed::Testbed::new(&scene) {
+    let tb = match scene.testbed() {
         Ok(t) => t,
         Err(e) => panic!("{e}"),
     };
@@ -93,14 +93,7 @@ fn testbed(c: &mut Criterion) {
         .map(|t| t.rest_pose())
         .unwrap_or_default();
     g.bench_function("place_testbed", |b| {
-        b.iter(|| {
-            black_box(sim::world::testbed::Testbed::new_posed(
-                &scene,
-                Some(black_box(&rest)),
-                None,
-            ))
-            .is_ok()
-        })
+        b.iter(|| black_box(scene.testbed_posed(Some(black_box(&rest)), None)).is_ok())
     });
     g.finish();
 }

@@ -63,7 +63,7 @@ use crate::render::{
     CameraEffects, Pattern, PatternKind, Prop, PropShape, RenderError, TestbedStyle, View,
 };
 use crate::scene::Scene;
-use crate::world::testbed::{Testbed, TestbedError};
+use crate::world::testbed::TestbedError;
 
 /// BOP object id of the gear.
 pub const GEAR_OBJ_ID: u32 = 1;
@@ -861,11 +861,7 @@ pub fn frame_label_passes(
     let view = View::camera(&scene.camera);
     let d = draw_frame(scene, opts, k);
     source.set_props(d.props.clone());
-    let tb = Testbed::new_posed(
-        scene,
-        Some(&d.gear),
-        d.chaser_o3.map(|o| (o, DMat3::IDENTITY)),
-    )?;
+    let tb = scene.testbed_posed(Some(&d.gear), d.chaser_o3.map(|o| (o, DMat3::IDENTITY)))?;
     Ok((
         source.label_pass(&tb, &view, true)?,
         source.label_pass(&tb, &view, false)?,
@@ -1304,11 +1300,8 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 }
                 let t0 = Instant::now();
                 let d = draw_frame(scene, opts, k);
-                let tb = Testbed::new_posed(
-                    scene,
-                    Some(&d.gear),
-                    d.chaser_o3.map(|o| (o, DMat3::IDENTITY)),
-                )?;
+                let tb = scene
+                    .testbed_posed(Some(&d.gear), d.chaser_o3.map(|o| (o, DMat3::IDENTITY)))?;
                 source.set_style(d.style);
                 source.set_props(d.props.clone());
                 let mut effects = base_effects;

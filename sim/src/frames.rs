@@ -187,8 +187,11 @@ pub fn testbed_at(scene: &Scene, t_s: f64) -> Result<Testbed, StillError> {
     if !t_s.is_finite() || t_s < 0.0 || t_s > limit {
         return Err(StillError::BadTime(t_s));
     }
-    let mut tb = Testbed::new(scene)?;
-    let target = tb.target_config().clone();
+    let mut tb = scene.testbed()?;
+    let target = scene
+        .target
+        .clone()
+        .ok_or(TestbedError::Missing("target"))?;
     let motion = target.motion.realize(scene.episode.map_or(0, |e| e.seed));
     let rest = target.rest_pose();
     let n = (t_s / tb.timing().dt_s).round() as u64;

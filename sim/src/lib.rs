@@ -15,6 +15,8 @@ pub mod plot;
 pub mod render;
 pub mod report;
 pub mod scene;
-pub mod world;
 
 pub use scene::{Scene, SceneError};
+
+/// The testbed world (the `docksim-world` crate).
+pub use docksim_world as world;

@@ -38,7 +38,7 @@ fn source(s: &Scene) -> FrameSource {
 }
 
 fn placed(s: &Scene, gear: &GearPose, chaser: Option<DVec3>) -> Testbed {
-    Testbed::new_posed(s, Some(gear), chaser.map(|o| (o, DMat3::IDENTITY)))
+    s.testbed_posed(Some(gear), chaser.map(|o| (o, DMat3::IDENTITY)))
         .unwrap_or_else(|e| panic!("{gear:?}: {e}"))
 }
 
@@ -72,7 +72,7 @@ fn dark(p: &image::Rgba<u8>) -> bool {
 #[test]
 fn golden_camera_frame_at_rest() {
     let s = scene("z-motion.json");
-    let tb = Testbed::new(&s).expect("testbed");
+    let tb = s.testbed().expect("testbed");
     let img = source(&s).frame(&tb, 1).expect("frame");
     let path = golden_path();
     if std::env::var_os("DOCKSIM_REGENERATE_GOLDEN").is_some() {
@@ -889,7 +889,7 @@ fn truncated_gear_follows_bop_gt_info() {
         let pose = s.target.as_ref().expect("target").rest_pose();
         let mut src = FrameSource::new(s, ViewKind::Camera).expect("renderer");
         let view = View::camera(&s.camera);
-        let tb = Testbed::new_posed(s, Some(&pose), None).expect("testbed");
+        let tb = s.testbed_posed(Some(&pose), None).expect("testbed");
         let vis = sim::dataset::tire_ids(&src.label_pass(&tb, &view, true).expect("pass"));
         let all = sim::dataset::tire_ids(&src.label_pass(&tb, &view, false).expect("pass"));
         let solids = src.solids(&tb, &view).expect("solids");

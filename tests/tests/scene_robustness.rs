@@ -5,7 +5,6 @@
 use std::path::Path;
 
 use sim::Scene;
-use sim::world::testbed::Testbed;
 
 fn numeric_paths(v: &serde_json::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
     match v {
@@ -67,7 +66,7 @@ fn every_numeric_field_mutated_never_panics() {
                     }
                     Ok(scene) => match sim::check::check(&scene) {
                         Err(_) => false,
-                        Ok(_) => Testbed::new(&scene).is_ok(),
+                        Ok(_) => scene.testbed().is_ok(),
                     },
                 });
             match outcome {

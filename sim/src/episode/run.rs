@@ -248,7 +248,7 @@ fn prepare(
         .motion
         .realize(episode.seed)
         .pose_at(&target_cfg.rest_pose(), 0.0);
-    let tb = Testbed::new_posed(&scene, Some(&gear0), None)?;
+    let tb = scene.testbed_posed(Some(&gear0), None)?;
     Ok((scene, tb))
 }
 

@@ -40,7 +40,7 @@
 //!
 //! - **World**: Rapier's frame, metres, chosen by the caller (the testbed puts z up:
 //!   gravity −9.81 m/s² along world −z).
-//! - **Base frame** (the [`crate::world::stewart`] one: z toward the top plate) sits in
+//! - **Base frame** (the [`crate::stewart`] one: z toward the top plate) sits in
 //!   the world at the [`RigMount`]: `p_world = mount.rotation · p_base +
 //!   mount.translation_mm`. The chaser stands upright ([`RigMount::upright`]); the target
 //!   hangs upside down, its base frame rotated 180° about x ([`RigMount::hanging`]), its

@@ -43,7 +43,7 @@
 //!
 //! ```
 //! use glam::DVec3;
-//! use sim::world::stewart::{LimitKind, PlatformPose, StewartGeometry};
+//! use docksim_world::stewart::{LimitKind, PlatformPose, StewartGeometry};
 //!
 //! let g = StewartGeometry::default();
 //! g.validate("chaser.platform")?;
@@ -58,7 +58,7 @@
 //! // the command is clamped, and says so.
 //! let cmd = g.check(&pose, Some(&g.leg_lengths(&PlatformPose::HOME)), 0.04)?;
 //! assert!(cmd.events.iter().any(|e| matches!(e.kind, LimitKind::Speed { .. })));
-//! # Ok::<(), sim::world::stewart::StewartError>(())
+//! # Ok::<(), docksim_world::stewart::StewartError>(())
 //! ```
 
 use glam::{DQuat, DVec3, EulerRot};

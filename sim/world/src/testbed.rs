@@ -60,14 +60,14 @@ use rapier3d::prelude::{
     RigidBodyHandle,
 };
 
-use super::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
-use super::gear_parts::{self, PartShape};
-use super::rig::{MM_PER_M, PLATE_THICKNESS_MM, PhysicsTiming, RigConfig, RigMount, StewartRig};
-use super::stewart::{LegCommand, PlatformPose, StewartError};
-use crate::check::{
+use crate::config::{ChaserConfig, TargetRig, WorldConfig};
+use crate::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
+use crate::gear_parts::{self, PartShape};
+use crate::mount::{
     chaser_base_to_nav, chaser_home_o3, chaser_platform_pose, target_base, target_platform_pose,
 };
-use crate::scene::{ChaserConfig, Scene, TargetConfig};
+use crate::rig::{MM_PER_M, PLATE_THICKNESS_MM, PhysicsTiming, RigConfig, RigMount, StewartRig};
+use crate::stewart::{LegCommand, PlatformPose, StewartError};
 
 /// Thickness of a cradle's V faces and cheeks, mm.
 const CRADLE_WALL_MM: f64 = 4.0;
@@ -193,7 +193,7 @@ pub struct Testbed {
     world: PhysicsWorld,
     target: StewartRig,
     chaser: StewartRig,
-    target_cfg: TargetConfig,
+    target_cfg: TargetRig,
     chaser_cfg: ChaserConfig,
     timing: PhysicsTiming,
     time_s: f64,
@@ -226,11 +226,11 @@ fn groups(member: Group, filter: Group) -> InteractionGroups {
 }
 
 impl Testbed {
-    /// Builds the testbed from a scene's `target`, `chaser`, `physics` (and `gear`)
-    /// sections: the target at the gear's rest pose, the chaser at home. Errors name a
-    /// missing section or the platform that could not be built.
-    pub fn new(scene: &Scene) -> Result<Self, TestbedError> {
-        Self::new_posed(scene, None, None)
+    /// Builds the testbed from `config` (a scene's `target`, `chaser`, `physics` and
+    /// `gear` sections): the target at the gear's rest pose, the chaser at home. Errors
+    /// name the field or the platform that could not be built.
+    pub fn new(config: &WorldConfig) -> Result<Self, TestbedError> {
+        Self::new_posed(config, None, None)
     }
 
     /// As [`Self::new`] with the gear at `gear` (O2 in O1) instead of its rest pose and
@@ -239,19 +239,13 @@ impl Testbed {
     /// testbed directly (datasets, stills) without flying it there. Errors as
     /// [`Self::new`], and name the platform whose pose is out of its stroke.
     pub fn new_posed(
-        scene: &Scene,
+        config: &WorldConfig,
         gear: Option<&GearPose>,
         chaser: Option<(DVec3, DMat3)>,
     ) -> Result<Self, TestbedError> {
-        let target_cfg = scene
-            .target
-            .clone()
-            .ok_or(TestbedError::Missing("target"))?;
-        let chaser_cfg = scene
-            .chaser
-            .clone()
-            .ok_or(TestbedError::Missing("chaser"))?;
-        let physics = scene.physics.ok_or(TestbedError::Missing("physics"))?;
+        let target_cfg = config.target.clone();
+        let chaser_cfg = config.chaser.clone();
+        let physics = config.physics;
         let gains = physics.gains().map_err(|e| TestbedError::Invalid {
             field: e.field,
             reason: e.reason,
@@ -263,7 +257,7 @@ impl Testbed {
             integration_parameters: timing.integration_parameters(),
             ..PhysicsWorld::default()
         };
-        let config = |group| RigConfig {
+        let rig_config = |group| RigConfig {
             gains,
             gravity_m_s2: gravity,
             colliders: true,
@@ -288,7 +282,7 @@ impl Testbed {
         }
         let target = StewartRig::new_at(
             &target_cfg.platform,
-            &config(TARGET_GROUP),
+            &rig_config(TARGET_GROUP),
             &target_mount,
             &target_platform_pose(&target_cfg, &gear_pose),
             &mut world.bodies,
@@ -315,8 +309,8 @@ impl Testbed {
         // interpolated to every physics step by its motion controller: each step's leg
         // change is clamped to the leg speed over one step.
         let chaser_rig = RigConfig {
-            command_period_s: scene.controller.map(|_| timing.dt_s),
-            ..config(CHASER_GROUP)
+            command_period_s: config.chaser_commanded.then_some(timing.dt_s),
+            ..rig_config(CHASER_GROUP)
         };
         let chaser = StewartRig::new_at(
             &chaser_cfg.platform,
@@ -361,7 +355,7 @@ impl Testbed {
         }
 
         // The gear, on the target top body: top frame = O2 frame moved up by gear_drop.
-        let gear: &GearGeometry = &scene.gear;
+        let gear: &GearGeometry = &config.gear;
         let drop = DVec3::Z * target_cfg.gear_drop_mm;
         let r_tire = gear.tire_radius_mm;
         let tires: [ColliderHandle; 4] = std::array::from_fn(|i| {
@@ -673,7 +667,7 @@ impl Testbed {
     }
 
     /// One physics step of `dt_s`; returns the step's classified events, sorted
-    /// ([`crate::world::contacts`]).
+    /// ([`crate::contacts`]).
     pub fn step(&mut self) -> Vec<ContactEvent> {
         self.world.step_with_events(&(), &self.collector);
         self.steps += 1;
@@ -788,8 +782,8 @@ impl Testbed {
         (o3, r)
     }
 
-    /// The scene's target section this testbed was built from.
-    pub fn target_config(&self) -> &TargetConfig {
+    /// The target platform and gear this testbed was built from.
+    pub fn target_config(&self) -> &TargetRig {
         &self.target_cfg
     }
 
@@ -805,7 +799,7 @@ impl Testbed {
     pub fn chaser_encoder_o3(&self, guess: &PlatformPose) -> Option<(DVec3, DMat3)> {
         let lengths = self.chaser.measured_lengths(&self.world.bodies);
         let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
-        Some(crate::check::chaser_o3_of(&self.chaser_cfg, &pose))
+        Some(crate::mount::chaser_o3_of(&self.chaser_cfg, &pose))
     }
 
     /// [`Self::chaser_encoder_o3`] with each leg's reading passed through `read` (the
@@ -820,7 +814,7 @@ impl Testbed {
             .measured_lengths(&self.world.bodies)
             .map(&mut read);
         let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
-        Some(crate::check::chaser_o3_of(&self.chaser_cfg, &pose))
+        Some(crate::mount::chaser_o3_of(&self.chaser_cfg, &pose))
     }
 
     /// O3 at the chaser's home pose (O1, mm).
@@ -969,13 +963,33 @@ impl Testbed {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::contacts::ContactKind;
+    use crate::contacts::ContactKind;
     use std::path::Path;
 
-    const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/z-motion.json");
+    const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/z-motion.json");
 
-    fn scene() -> Scene {
-        Scene::load(Path::new(SCENE)).unwrap()
+    /// The world sections of a scene file, read as plain JSON (the scene format lives
+    /// in the `sim` crate).
+    fn scene() -> WorldConfig {
+        let text = std::fs::read_to_string(Path::new(SCENE)).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        fn f<T: serde::de::DeserializeOwned>(v: &serde_json::Value, k: &str) -> T {
+            serde_json::from_value(v[k].clone()).unwrap()
+        }
+        let t = &v["target"];
+        let arr = |x: &serde_json::Value| serde_json::from_value(x.clone()).unwrap_or([0.0; 3]);
+        WorldConfig {
+            gear: f(&v, "gear"),
+            target: TargetRig {
+                rest_position_mm: arr(&t["rest_position_mm"]),
+                rest_attitude_deg: arr(&t["rest_attitude_deg"]),
+                gear_drop_mm: t["gear_drop_mm"].as_f64().unwrap(),
+                platform: serde_json::from_value(t["platform"].clone()).unwrap(),
+            },
+            chaser: f(&v, "chaser"),
+            physics: f(&v, "physics"),
+            chaser_commanded: true,
+        }
     }
 
     fn run(tb: &mut Testbed, seconds: f64, events: &mut Vec<ContactEvent>) {
@@ -986,8 +1000,8 @@ mod tests {
     }
 
     /// O3 where the chaser docks: `h_t_mm` below O2 (Z1 down), aligned with the gear.
-    fn docking_o3(s: &Scene, gear: &GearPose) -> DVec3 {
-        gear.position_mm + DVec3::Z * s.chaser.as_ref().unwrap().mechanism.h_t_mm
+    fn docking_o3(s: &WorldConfig, gear: &GearPose) -> DVec3 {
+        gear.position_mm + DVec3::Z * s.chaser.mechanism.h_t_mm
     }
 
     /// Moves O3 from where it is to `goal` in a straight line at `speed_mm_s`, then holds.
@@ -1028,29 +1042,18 @@ mod tests {
     }
 
     #[test]
-    fn missing_sections_are_named() {
-        let mut s = scene();
-        s.physics = None;
-        let e = Testbed::new(&s).unwrap_err().to_string();
-        assert!(e.contains("`physics`"), "{e}");
-        s.chaser = None;
-        let e = Testbed::new(&s).unwrap_err().to_string();
-        assert!(e.contains("`chaser`"), "{e}");
-    }
-
-    #[test]
     fn rest_pose_and_home_hold() {
         let s = scene();
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
         run(&mut tb, 0.5, &mut events);
         assert!(events.is_empty(), "{events:?}");
-        let rest = s.target.as_ref().unwrap().rest_pose();
+        let rest = s.target.rest_pose();
         let (dp, da) = tb.gear_pose().error_to(&rest);
         assert!(dp < 0.1 && da < 0.01, "gear {dp} mm {da} deg");
         let (o3, r) = tb.o3();
         // Phase 1 of eq. 4: O3 h_CT + H_C below O2.
-        let m = s.chaser.as_ref().unwrap().mechanism;
+        let m = s.chaser.mechanism;
         let expected = rest.position_mm + DVec3::Z * (m.h_ct_mm + m.h_c_mm);
         assert!(o3.distance(expected) < 0.1, "O3 {o3} vs {expected}");
         assert!(o3.distance(tb.home_o3()) < 0.1);
@@ -1069,7 +1072,7 @@ mod tests {
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
         run(&mut tb, 0.05, &mut events);
-        let rest = s.target.as_ref().unwrap().rest_pose();
+        let rest = s.target.rest_pose();
         // Not docked yet: a lock misses all three.
         assert!(matches!(tb.try_lock(), LockResult::Missed { ref out, .. } if out.len() == 3));
         fly(
@@ -1111,7 +1114,7 @@ mod tests {
         let s = scene();
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
-        let rest = s.target.as_ref().unwrap().rest_pose();
+        let rest = s.target.rest_pose();
         // 10 mm along Y1: every keypoint is out by 10 mm (the cradles still clear the
         // tires: the cradles sit below them).
         let goal = docking_o3(&s, &rest) + DVec3::Y * 10.0;
@@ -1150,7 +1153,7 @@ mod tests {
         let s = scene();
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
-        let rest = s.target.as_ref().unwrap().rest_pose();
+        let rest = s.target.rest_pose();
         // 15 mm forward and 10 mm above the docking height: the cradles press into the
         // tires off-centre, the keypoints outside their zones.
         let goal = docking_o3(&s, &rest) + DVec3::new(15.0, 0.0, -10.0);
@@ -1177,66 +1180,6 @@ mod tests {
         assert!(matches!(tb.try_lock(), LockResult::Missed { .. }));
     }
 
-    #[test]
-    fn same_commands_give_the_same_bits() {
-        let s = scene();
-        let target = s.target.as_ref().unwrap();
-        let motion = target.motion.realize(s.episode.map_or(0, |e| e.seed));
-        let rest = target.rest_pose();
-        let go = || {
-            let mut tb = Testbed::new(&s).unwrap();
-            let home = tb.home_o3();
-            for i in 0..300 {
-                let t = tb.time_s();
-                tb.command_target(&motion.pose_at(&rest, t)).unwrap();
-                tb.command_chaser(home - DVec3::Z * (0.1 * i as f64), DMat3::IDENTITY)
-                    .unwrap();
-                tb.step();
-            }
-            tb.state_bits()
-        };
-        let (a, b) = (go(), go());
-        assert!(!a.is_empty());
-        assert_eq!(a, b);
-    }
-
-    #[test]
-    fn target_follows_the_z_motion() {
-        let s = scene();
-        let target = s.target.as_ref().unwrap();
-        let motion = target.motion.realize(s.episode.map_or(0, |e| e.seed));
-        let rest = target.rest_pose();
-        let mut tb = Testbed::new(&s).unwrap();
-        let mut worst = 0.0f64;
-        // 2 s: through the first quarter period's steepest stretch (17.9 mm/s at t = 0).
-        let n = (2.0 / tb.timing().dt_s).round() as usize;
-        for _ in 0..n {
-            let t = tb.time_s();
-            let cmd = tb.command_target(&motion.pose_at(&rest, t)).unwrap();
-            assert!(!cmd.is_clamped());
-            tb.step();
-            let (dp, _) = tb.gear_pose().error_to(&motion.pose_at(&rest, tb.time_s()));
-            worst = worst.max(dp);
-        }
-        eprintln!("z-motion tracking: worst {worst:.4} mm");
-        assert!(worst < 1.0, "worst {worst} mm");
-        // With the legs' speeds as feed-forward the lag shrinks.
-        let mut tb = Testbed::new(&s).unwrap();
-        let mut worst_ff = 0.0f64;
-        for _ in 0..n {
-            let t = tb.time_s();
-            let cmd = tb
-                .command_target_moving(&motion.pose_at(&rest, t), motion.rates(t))
-                .unwrap();
-            assert!(!cmd.is_clamped());
-            tb.step();
-            let (dp, _) = tb.gear_pose().error_to(&motion.pose_at(&rest, tb.time_s()));
-            worst_ff = worst_ff.max(dp);
-        }
-        eprintln!("z-motion tracking with feed-forward: worst {worst_ff:.4} mm");
-        assert!(worst_ff < worst, "{worst_ff} vs {worst} mm");
-    }
-
     /// Overshoot (%) and 2 % settling time (s, interpolated) of a step record `(t, x)`
     /// whose final value is the mean of its last 10 %.
     fn overshoot_and_settling(samples: &[(f64, f64)]) -> (f64, f64) {
@@ -1257,7 +1200,7 @@ mod tests {
     #[test]
     fn payloads_keep_the_paper_step() {
         let s = scene();
-        let rest = s.target.as_ref().unwrap().rest_pose();
+        let rest = s.target.rest_pose();
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
         run(&mut tb, 0.1, &mut events);

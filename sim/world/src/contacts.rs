@@ -2,7 +2,7 @@
 //! gripper's three cradles must take the gear's three points, A the front gear and the
 //! rear tires B, C, with nothing else touching; paper V-A: the mechanism tolerates 4 mm).
 //!
-//! Every [`crate::world::testbed::Testbed::step`] runs Rapier with a [`Collector`] (an
+//! Every [`crate::testbed::Testbed::step`] runs Rapier with a [`Collector`] (an
 //! [`EventHandler`] that gathers the step's raw collision starts and contact forces into a
 //! `Mutex<Vec>`), then [`classify`] turns them into [`ContactEvent`]s through the
 //! testbed's collider → [`ColliderInfo`] map:
@@ -15,7 +15,7 @@
 //!   (a seated tire).
 //!
 //! Units: times in s, speeds in mm/s, forces in N (the world itself is in metres, see
-//! [`crate::world::rig`]). Frames: the contact point and the bodies' velocities are taken in
+//! [`crate::rig`]). Frames: the contact point and the bodies' velocities are taken in
 //! the Rapier world (z up); only their magnitudes leave this module. Events of one step are
 //! sorted by time, then names, then kind, so the output is deterministic whatever order
 //! Rapier reports them in.
@@ -54,7 +54,7 @@ pub enum ColliderRole {
     /// A collider of the chaser platform (plates, legs).
     ChaserPlatform,
     /// The gear's structure around the tires: belly, struts, axles
-    /// ([`crate::world::gear_parts`]).
+    /// ([`crate::gear_parts`]).
     GearStructure(super::gear_parts::GearPart),
     /// The navigation camera's bracket on the chaser's base (fixed).
     CameraMount,
