@@ -12,11 +12,12 @@ pub mod input;
 pub mod motion;
 pub mod output;
 pub mod plot;
-pub mod render;
 pub mod report;
 pub mod scene;
 
 pub use scene::{Scene, SceneError};
 
+/// The renderer (the `docksim-render` crate).
+pub use docksim_render as render;
 /// The testbed world (the `docksim-world` crate).
 pub use docksim_world as world;

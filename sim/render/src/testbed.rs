@@ -8,21 +8,19 @@
 //! (what the controller sees), and [`View::overview`], a third-person view of the whole
 //! testbed for people. Sensors and the keypoint marker balls are not drawn.
 
-use std::collections::HashMap;
-
 use controller::camera::Camera;
 use glam::{DMat3, DMat4, DQuat, DVec3, Quat, Vec3};
 use image::RgbaImage;
 use rapier3d::prelude::RigidBodyHandle;
 
 use super::camera::to_f32_cols;
-use super::device::{DrawList, Instance, Light, MeshId, Pattern, PatternKind, Renderer};
+use super::device::{DrawList, Instance, Light, Pattern, PatternKind, Renderer};
 use super::error::RenderError;
 use super::gear::TIRE_SEGMENTS;
-use super::mesh::Mesh;
-use crate::world::contacts::ColliderRole;
-use crate::world::gear_parts::GearPart;
-use crate::world::testbed::{Testbed, world_to_nav_mm};
+use super::mesh::MeshKey;
+use docksim_world::contacts::ColliderRole;
+use docksim_world::gear_parts::GearPart;
+use docksim_world::testbed::{Testbed, world_to_nav_mm};
 
 /// Facets around a platform cylinder or rod (not measured by the vision).
 const PART_SEGMENTS: u32 = 32;
@@ -223,34 +221,7 @@ impl TestbedStyle {
     }
 }
 
-/// The unit meshes every part is drawn from (scaled per instance: a diagonal scale keeps a
-/// cylinder's and a cuboid's normals exact, since each is along an axis or perpendicular
-/// to the scaled one).
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub(crate) enum UnitMesh {
-    /// Unit-radius, unit-width cylinder along y with `n` facets.
-    Cylinder(u32),
-    /// Unit cube (half-extent 1/2).
-    Cube,
-    /// Unit quad in x-y (half-size 1), normal +z.
-    Quad,
-}
-
 impl Renderer {
-    pub(crate) fn unit_mesh(&mut self, kind: UnitMesh) -> Result<MeshId, RenderError> {
-        if let Some(&id) = self.unit_meshes.get(&kind) {
-            return Ok(id);
-        }
-        let mesh = match kind {
-            UnitMesh::Cylinder(n) => Mesh::cylinder(1.0, 1.0, n),
-            UnitMesh::Cube => Mesh::cuboid([0.5; 3]),
-            UnitMesh::Quad => Mesh::quad(1.0, 1.0),
-        };
-        let id = self.add_mesh(&mesh)?;
-        self.unit_meshes.insert(kind, id);
-        Ok(id)
-    }
-
     /// The draw list of `testbed` seen from `view` with `style`, each body moved back
     /// along its current velocity by `rewind_s` seconds (a motion-blur sub-frame; 0: the
     /// bodies as they are).
@@ -288,16 +259,11 @@ impl Renderer {
     ) -> Result<Vec<super::raycast::Solid>, RenderError> {
         use super::raycast::{Solid, SolidShape};
         let draw = self.testbed_id_draw_list(testbed, view, true, props)?;
-        let kinds: HashMap<MeshId, UnitMesh> = self
-            .unit_meshes
-            .iter()
-            .map(|(k, id)| (*id, k.clone()))
-            .collect();
         let mut out = Vec::with_capacity(draw.instances.len());
         for inst in &draw.instances {
-            let shape = match kinds.get(&inst.mesh_id) {
-                Some(UnitMesh::Cylinder(_)) => SolidShape::Cylinder,
-                Some(UnitMesh::Cube) => SolidShape::Cube,
+            let shape = match self.mesh_key(inst.mesh_id) {
+                Some(MeshKey::UnitCylinder(_)) => SolidShape::Cylinder,
+                Some(MeshKey::UnitCube) => SolidShape::Cube,
                 _ => continue,
             };
             let tire = (0..4).find(|&k| tire_id_colour(k) == inst.colour);
@@ -391,15 +357,15 @@ impl Renderer {
                 };
                 let r = f64::from(c.radius) * 1000.0;
                 let hw = f64::from(c.half_height) * 2000.0;
-                (UnitMesh::Cylinder(n), DVec3::new(r, hw, r))
+                (MeshKey::UnitCylinder(n), DVec3::new(r, hw, r))
             } else if let Some(b) = shape.as_cuboid() {
-                (UnitMesh::Cube, b.half_extents.as_dvec3() * 2000.0)
+                (MeshKey::UnitCube, b.half_extents.as_dvec3() * 2000.0)
             } else {
                 // The testbed builds only cylinders and cuboids besides the markers.
                 continue;
             };
             instances.push(Instance {
-                mesh_id: self.unit_mesh(mesh)?,
+                mesh_id: self.mesh(mesh)?,
                 model: to_f32_cols(&view.model(rot, origin, scale)),
                 colour,
                 pattern: Default::default(),
@@ -414,8 +380,8 @@ impl Renderer {
                 return Err(RenderError::NonFinite("prop size (must be > 0)"));
             }
             let mesh = match prop.shape {
-                PropShape::Cube => UnitMesh::Cube,
-                PropShape::Cylinder => UnitMesh::Cylinder(PART_SEGMENTS),
+                PropShape::Cube => MeshKey::UnitCube,
+                PropShape::Cylinder => MeshKey::UnitCylinder(PART_SEGMENTS),
             };
             // The unit cylinder has radius 1: half its diameter across.
             let scale = match prop.shape {
@@ -423,7 +389,7 @@ impl Renderer {
                 PropShape::Cylinder => prop.size_mm * DVec3::new(0.5, 1.0, 0.5),
             };
             instances.push(Instance {
-                mesh_id: self.unit_mesh(mesh)?,
+                mesh_id: self.mesh(mesh)?,
                 model: to_f32_cols(&view.model(prop.rot_nav, prop.centre_nav_mm, scale)),
                 colour,
                 pattern: if ids {
@@ -434,7 +400,7 @@ impl Renderer {
             });
         }
         // Piston rods: from each leg's base joint to its top joint.
-        let rod = self.unit_mesh(UnitMesh::Cylinder(PART_SEGMENTS))?;
+        let rod = self.mesh(MeshKey::UnitCylinder(PART_SEGMENTS))?;
         let rod_colour = other(style.rod);
         for rig in [testbed.target(), testbed.chaser()]
             .into_iter()
@@ -466,10 +432,10 @@ impl Renderer {
                 });
             }
         }
-        let target_base_z = crate::check::target_base(testbed.target_config()).z;
+        let target_base_z = docksim_world::mount::target_base(testbed.target_config()).z;
         let backdrop = style.backdrop.kind != PatternKind::None;
         if (view.ceiling || backdrop) && !ids {
-            let quad = self.unit_mesh(UnitMesh::Quad)?;
+            let quad = self.mesh(MeshKey::UnitQuad)?;
             let z = target_base_z - style.ceiling_above_mm;
             instances.push(Instance {
                 mesh_id: quad,
@@ -483,8 +449,8 @@ impl Renderer {
             });
         }
         if view.floor && !ids {
-            let quad = self.unit_mesh(UnitMesh::Quad)?;
-            let cube = self.unit_mesh(UnitMesh::Cube)?;
+            let quad = self.mesh(MeshKey::UnitQuad)?;
+            let cube = self.mesh(MeshKey::UnitCube)?;
             let floor_z = testbed.chaser_config().base_position_mm[2];
             instances.push(Instance {
                 mesh_id: quad,
@@ -571,6 +537,3 @@ pub fn tire_id_of(px: &image::Rgba<u8>) -> Option<usize> {
     (px[1] == 0 && px[2] == 0 && r.is_multiple_of(50) && (50..=200).contains(&r))
         .then(|| usize::from(r / 50 - 1))
 }
-
-/// Keeps the cache type private to the crate.
-pub(crate) type UnitMeshCache = HashMap<UnitMesh, MeshId>;

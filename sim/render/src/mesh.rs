@@ -4,6 +4,76 @@
 
 use std::f64::consts::TAU;
 
+/// A mesh a renderer keeps once made, named by what it is (so the device caches meshes
+/// without knowing the scenes above it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MeshKey {
+    /// Unit-radius, unit-width cylinder along y with this many facets (scaled per
+    /// instance: a diagonal scale keeps a cylinder's and a cuboid's normals exact).
+    UnitCylinder(u32),
+    /// Unit cube (half-extent 1/2).
+    UnitCube,
+    /// Unit quad in x-y (half-size 1), normal +z.
+    UnitQuad,
+    /// [`Mesh::cylinder`] of these dimensions (the bits of the f64 mm values).
+    Cylinder {
+        /// Radius, `f64::to_bits` of mm.
+        radius_bits: u64,
+        /// Width, `f64::to_bits` of mm.
+        width_bits: u64,
+        /// Facets.
+        segments: u32,
+    },
+    /// [`Mesh::quad`] of these half-sizes (the bits of the f64 mm values).
+    Quad {
+        /// Half-size along x, `f64::to_bits` of mm.
+        half_x_bits: u64,
+        /// Half-size along y, `f64::to_bits` of mm.
+        half_y_bits: u64,
+    },
+}
+
+impl MeshKey {
+    /// A cylinder of `radius_mm`, `width_mm`, `segments` facets.
+    pub fn cylinder(radius_mm: f64, width_mm: f64, segments: u32) -> Self {
+        Self::Cylinder {
+            radius_bits: radius_mm.to_bits(),
+            width_bits: width_mm.to_bits(),
+            segments,
+        }
+    }
+
+    /// A quad of these half-sizes.
+    pub fn quad(half_x_mm: f64, half_y_mm: f64) -> Self {
+        Self::Quad {
+            half_x_bits: half_x_mm.to_bits(),
+            half_y_bits: half_y_mm.to_bits(),
+        }
+    }
+
+    /// The mesh it names.
+    pub fn build(&self) -> Mesh {
+        match *self {
+            Self::UnitCylinder(n) => Mesh::cylinder(1.0, 1.0, n),
+            Self::UnitCube => Mesh::cuboid([0.5; 3]),
+            Self::UnitQuad => Mesh::quad(1.0, 1.0),
+            Self::Cylinder {
+                radius_bits,
+                width_bits,
+                segments,
+            } => Mesh::cylinder(
+                f64::from_bits(radius_bits),
+                f64::from_bits(width_bits),
+                segments,
+            ),
+            Self::Quad {
+                half_x_bits,
+                half_y_bits,
+            } => Mesh::quad(f64::from_bits(half_x_bits), f64::from_bits(half_y_bits)),
+        }
+    }
+}
+
 /// Vertices (position xyz then unit normal xyz, body frame, mm) and triangle indices.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Mesh {

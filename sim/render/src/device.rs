@@ -11,7 +11,7 @@ use image::RgbaImage;
 
 use super::camera::projection;
 use super::error::RenderError;
-use super::mesh::Mesh;
+use super::mesh::{Mesh, MeshKey};
 use super::readback::Readback;
 
 /// Colour target format: linear (not sRGB), so stored bytes are the shader's outputs.
@@ -158,8 +158,8 @@ pub struct Renderer {
     meshes: Vec<GpuMesh>,
     width: u32,
     height: u32,
-    pub(super) gear_meshes: Option<super::gear::GearMeshes>,
-    pub(super) unit_meshes: super::testbed::UnitMeshCache,
+    /// Meshes made from a [`MeshKey`], once each.
+    keyed: std::collections::HashMap<MeshKey, MeshId>,
 }
 
 fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
@@ -459,9 +459,25 @@ impl Renderer {
             meshes: Vec::new(),
             width,
             height,
-            gear_meshes: None,
-            unit_meshes: Default::default(),
+            keyed: Default::default(),
         })
+    }
+
+    /// The mesh `key` names, made and uploaded on first use.
+    pub fn mesh(&mut self, key: MeshKey) -> Result<MeshId, RenderError> {
+        if let Some(&id) = self.keyed.get(&key) {
+            return Ok(id);
+        }
+        let id = self.add_mesh(&key.build())?;
+        self.keyed.insert(key, id);
+        Ok(id)
+    }
+
+    /// The key a mesh was made from ([`Self::mesh`]), if any.
+    pub fn mesh_key(&self, id: MeshId) -> Option<MeshKey> {
+        self.keyed
+            .iter()
+            .find_map(|(k, &v)| (v == id).then_some(*k))
     }
 
     fn instance_buffer(device: &wgpu::Device, capacity: u64) -> wgpu::Buffer {

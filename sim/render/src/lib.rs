@@ -1,4 +1,4 @@
-//! The wgpu offscreen renderer (the README's layout): one device and pipeline
+//! docksim's renderer: the wgpu offscreen renderer (the README's layout): one device and pipeline
 //! for every frame, meshes of the scene's bodies in the camera frame, the navigation
 //! camera's pinhole projection (paper III-A1), ambient plus one directional light, and a
 //! single readback helper that returns an [`image::RgbaImage`].
@@ -7,6 +7,7 @@
 //! through Vulkan; `WGPU_BACKEND=gl|vulkan` and `WGPU_ADAPTER_NAME` pick one.
 
 pub mod camera;
+pub mod config;
 pub mod device;
 pub mod effects;
 pub mod error;

@@ -8,9 +8,9 @@ use glam::{DMat3, DVec3};
 use image::RgbaImage;
 
 use super::camera::{tire_model, to_f32_cols, view_model};
-use super::device::{DrawList, Instance, Light, MeshId, Renderer};
+use super::device::{DrawList, Instance, Light, Renderer};
 use super::error::RenderError;
-use super::mesh::Mesh;
+use super::mesh::MeshKey;
 
 /// Facets around a tire: the polygon's sagitta r·(1 − cos(π/n)) is 0.009 mm for r = 30 mm.
 pub const TIRE_SEGMENTS: u32 = 128;
@@ -49,46 +49,7 @@ impl Default for GearStyle {
     }
 }
 
-/// The meshes of the gear scene, uploaded once per geometry.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct GearMeshes {
-    radius_mm: f64,
-    width_mm: f64,
-    ceiling_half_mm: f64,
-    tire: MeshId,
-    ceiling: MeshId,
-}
-
 impl Renderer {
-    fn gear_meshes(
-        &mut self,
-        gear: &GearGeometry,
-        style: &GearStyle,
-    ) -> Result<GearMeshes, RenderError> {
-        if let Some(m) = self.gear_meshes
-            && m.radius_mm == gear.tire_radius_mm
-            && m.width_mm == gear.tire_width_mm
-            && m.ceiling_half_mm == style.ceiling_half_mm
-        {
-            return Ok(m);
-        }
-        let tire = self.add_mesh(&Mesh::cylinder(
-            gear.tire_radius_mm,
-            gear.tire_width_mm,
-            TIRE_SEGMENTS,
-        ))?;
-        let ceiling = self.add_mesh(&Mesh::quad(style.ceiling_half_mm, style.ceiling_half_mm))?;
-        let m = GearMeshes {
-            radius_mm: gear.tire_radius_mm,
-            width_mm: gear.tire_width_mm,
-            ceiling_half_mm: style.ceiling_half_mm,
-            tire,
-            ceiling,
-        };
-        self.gear_meshes = Some(m);
-        Ok(m)
-    }
-
     /// The draw list of the gear scene at `pose` with `style`.
     pub fn gear_draw_list(
         &mut self,
@@ -101,19 +62,24 @@ impl Renderer {
             return Err(RenderError::NonFinite("gear pose"));
         }
         gear.validate("gear")?;
-        let meshes = self.gear_meshes(gear, style)?;
+        let tire = self.mesh(MeshKey::cylinder(
+            gear.tire_radius_mm,
+            gear.tire_width_mm,
+            TIRE_SEGMENTS,
+        ))?;
+        let ceiling = self.mesh(MeshKey::quad(style.ceiling_half_mm, style.ceiling_half_mm))?;
         let mut instances = Vec::with_capacity(5);
         // The ceiling: horizontal (normal ±Z1), centred above the gear.
         let above = pose.position_mm - DVec3::Z * style.ceiling_above_mm;
         instances.push(Instance {
-            mesh_id: meshes.ceiling,
+            mesh_id: ceiling,
             model: to_f32_cols(&view_model(camera, DMat3::IDENTITY, above)),
             colour: [style.ceiling; 3],
             pattern: Default::default(),
         });
         for centre in gear.tire_centres() {
             instances.push(Instance {
-                mesh_id: meshes.tire,
+                mesh_id: tire,
                 model: to_f32_cols(&tire_model(camera, pose, centre)),
                 colour: [style.tire; 3],
                 pattern: Default::default(),

@@ -26,7 +26,7 @@
 //! use controller::camera::Camera;
 //! use glam::{DVec3, DVec4};
 //! let cam = Camera::default();
-//! let m = sim::render::projection(&cam, 10.0, 1.0e5);
+//! let m = docksim_render::projection(&cam, 10.0, 1.0e5);
 //! let p = DVec3::new(40.0, -25.0, 500.0); // camera frame, mm
 //! let clip = m * DVec4::new(p.x, p.y, p.z, 1.0);
 //! let px = cam.project_cam(p).unwrap();

@@ -21,7 +21,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-pub use crate::scene::CameraEffects;
+pub use crate::config::CameraEffects;
 
 use super::error::RenderError;
 
