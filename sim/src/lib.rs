@@ -3,19 +3,15 @@
 //! it depends on `controller`, never the reverse.
 
 pub mod batch;
-pub mod check;
 pub mod dataset;
-pub mod distributions;
 pub mod episode;
 pub mod frames;
-pub mod input;
-pub mod motion;
 pub mod output;
 pub mod plot;
 pub mod report;
-pub mod scene;
 
-pub use scene::{Scene, SceneError};
+/// The scene files, motion, distributions, input and check (the `docksim-scene` crate).
+pub use docksim_scene::{Scene, SceneError, check, distributions, input, motion, scene};
 
 /// The renderer (the `docksim-render` crate).
 pub use docksim_render as render;

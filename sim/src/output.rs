@@ -48,33 +48,6 @@ pub fn lock_folder(dir: &Path) -> Result<fs::File, (PathBuf, String)> {
     Ok(f)
 }
 
-/// What a path of this type is, in words ("a FIFO", "a folder").
-pub(crate) fn kind(ft: &fs::FileType) -> &'static str {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::FileTypeExt;
-        if ft.is_fifo() {
-            return "a FIFO";
-        }
-        if ft.is_socket() {
-            return "a socket";
-        }
-        if ft.is_char_device() {
-            return "a character device";
-        }
-        if ft.is_block_device() {
-            return "a block device";
-        }
-    }
-    if ft.is_dir() {
-        return "a folder";
-    }
-    if ft.is_file() {
-        return "a regular file";
-    }
-    "not a regular file"
-}
-
 /// `Err(why)` when `path` exists and is not a regular file (a symbolic link is followed:
 /// one to a device is refused too).
 pub fn check_file(path: &Path) -> Result<(), String> {
@@ -94,11 +67,11 @@ fn check_is(path: &Path, folder: bool) -> Result<(), String> {
         (true, true, _) | (false, _, true) => Ok(()),
         (true, ..) => Err(format!(
             "exists and is {}, not a folder: refusing to write into it",
-            kind(&m.file_type())
+            crate::input::kind(&m.file_type())
         )),
         (false, ..) => Err(format!(
             "exists and is {}, not a regular file: refusing to replace it",
-            kind(&m.file_type())
+            crate::input::kind(&m.file_type())
         )),
     }
 }

@@ -31,14 +31,14 @@ impl Dist {
             }
             Self::Uniform([lo, hi]) if lo > hi => Err(format!(
                 "uniform min {} is above max {}",
-                crate::scene::num(lo),
-                crate::scene::num(hi)
+                crate::issue::num(lo),
+                crate::issue::num(hi)
             )),
             Self::Normal { mean, sd } if !(mean.is_finite() && sd.is_finite()) => {
                 Err("normal mean and sd must be finite".into())
             }
             Self::Normal { sd, .. } if sd < 0.0 => {
-                Err(format!("normal sd {} is negative", crate::scene::num(sd)))
+                Err(format!("normal sd {} is negative", crate::issue::num(sd)))
             }
             _ => Ok(()),
         }
@@ -112,7 +112,7 @@ impl Randomize {
                     field,
                     format!(
                         "can draw {} (below {min}): every draw must be ≥ {min}",
-                        crate::scene::num(d.range().0)
+                        crate::issue::num(d.range().0)
                     ),
                 ));
             }

@@ -17,11 +17,11 @@ use glam::DVec3;
 use serde::Serialize;
 
 use crate::scene::Scene;
-pub use crate::world::mount::{
+pub use docksim_world::mount::{
     chaser_base_to_nav, chaser_home_o3, chaser_o3_of, chaser_platform_pose, target_base,
     target_platform_pose,
 };
-use crate::world::stewart::{PlatformPose, StewartGeometry};
+use docksim_world::stewart::{PlatformPose, StewartGeometry};
 
 /// Sampling period of the motion profile, s.
 pub const PROFILE_STEP_S: f64 = 0.005;

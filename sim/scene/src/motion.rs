@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::scene::{SceneIssue, check_finite, check_non_negative, check_positive};
+use crate::issue::{SceneIssue, check_finite, check_non_negative, check_positive};
 
 /// One sinusoid of a position axis: amplitude·sin(2π f t + phase), mm.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -326,7 +326,7 @@ fn check_sine(p: &str, f: f64, phase: f64) -> Result<(), SceneIssue> {
             format!("{p}.frequency_hz"),
             format!(
                 "{} Hz is above {MAX_FREQUENCY_HZ} Hz, beyond the testbed's low-frequency motion",
-                crate::scene::num(f)
+                crate::issue::num(f)
             ),
         ));
     }

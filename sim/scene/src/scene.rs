@@ -15,13 +15,15 @@ use controller::vision::VisionConfig;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+pub use crate::issue::{SceneIssue, num, printable};
+use crate::issue::{check_finite, check_non_negative, check_positive, check_vec};
 use crate::motion::TargetMotion;
-pub use crate::render::CameraEffects;
-pub use crate::world::config::{
+pub use docksim_render::CameraEffects;
+pub use docksim_world::config::{
     ChaserConfig, ConfigIssue, GainsConfig, GripperConfig, MechanismConfig, PhysicsConfig,
     TargetRig, WorldConfig,
 };
-use crate::world::stewart::StewartGeometry;
+use docksim_world::stewart::StewartGeometry;
 
 /// The format version this build reads.
 pub const FORMAT_VERSION: u32 = 1;
@@ -212,100 +214,6 @@ impl Default for RenderConfig {
     }
 }
 
-/// One invalid value: its field's path and why (the scene-level validation error).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid `{field}`: {reason}")]
-pub struct SceneIssue {
-    /// The field's path, e.g. `target.motion.z[0].frequency_hz`.
-    pub field: String,
-    /// Why.
-    pub reason: String,
-}
-
-impl SceneIssue {
-    /// An issue with `field`.
-    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            reason: reason.into(),
-        }
-    }
-}
-
-impl From<ConfigIssue> for SceneIssue {
-    fn from(e: ConfigIssue) -> Self {
-        Self::new(e.field, e.reason)
-    }
-}
-
-impl From<controller::Error> for SceneIssue {
-    fn from(e: controller::Error) -> Self {
-        match e {
-            controller::Error::InvalidConfig { field, reason } => Self { field, reason },
-            other => Self {
-                field: ".".into(),
-                reason: other.to_string(),
-            },
-        }
-    }
-}
-
-impl From<crate::world::stewart::StewartError> for SceneIssue {
-    fn from(e: crate::world::stewart::StewartError) -> Self {
-        match e {
-            crate::world::stewart::StewartError::InvalidGeometry { field, reason } => {
-                Self { field, reason }
-            }
-            other => Self {
-                field: ".".into(),
-                reason: other.to_string(),
-            },
-        }
-    }
-}
-
-/// `Ok` when finite.
-pub(crate) fn check_finite(field: &str, v: f64) -> Result<(), SceneIssue> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(SceneIssue::new(field, "must be a finite number"))
-    }
-}
-
-/// `Ok` when finite and positive.
-pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), SceneIssue> {
-    check_finite(field, v)?;
-    if v > 0.0 {
-        Ok(())
-    } else {
-        Err(SceneIssue::new(
-            field,
-            format!("must be positive, got {}", num(v)),
-        ))
-    }
-}
-
-/// `Ok` when finite and not negative.
-pub(crate) fn check_non_negative(field: &str, v: f64) -> Result<(), SceneIssue> {
-    check_finite(field, v)?;
-    if v >= 0.0 {
-        Ok(())
-    } else {
-        Err(SceneIssue::new(
-            field,
-            format!("must not be negative, got {}", num(v)),
-        ))
-    }
-}
-
-fn check_vec(field: &str, v: &[f64; 3]) -> Result<(), SceneIssue> {
-    for (i, x) in v.iter().enumerate() {
-        check_finite(&format!("{field}[{i}]"), *x)?;
-    }
-    Ok(())
-}
-
 /// A scene that could not be read; the message names the file, the field and the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
@@ -339,36 +247,11 @@ pub enum SceneError {
     },
 }
 
-/// `v` for a message: plain when it reads well (`0.25`, `1250`), in scientific notation
-/// when it is huge or tiny (`1e308`, not 309 digits; `1e-9`, not `0.000000001`).
-pub fn num(v: f64) -> String {
-    let a = v.abs();
-    if v.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
-}
-
-/// `text` safe for a terminal: control characters (escape sequences, newlines, NUL)
-/// escaped as `\u{1b}`, `\n`, ...; everything else as it is.
-pub fn printable(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
 impl Scene {
     /// The world this scene builds (its `gear`, `target`, `chaser` and `physics`
     /// sections); an error names a missing section.
-    pub fn world(&self) -> Result<WorldConfig, crate::world::testbed::TestbedError> {
-        use crate::world::testbed::TestbedError;
+    pub fn world(&self) -> Result<WorldConfig, docksim_world::testbed::TestbedError> {
+        use docksim_world::testbed::TestbedError;
         Ok(WorldConfig {
             gear: self.gear,
             target: self
@@ -382,20 +265,20 @@ impl Scene {
         })
     }
 
-    /// The testbed this scene builds ([`crate::world::testbed::Testbed::new`]).
+    /// The testbed this scene builds ([`docksim_world::testbed::Testbed::new`]).
     pub fn testbed(
         &self,
-    ) -> Result<crate::world::testbed::Testbed, crate::world::testbed::TestbedError> {
-        crate::world::testbed::Testbed::new(&self.world()?)
+    ) -> Result<docksim_world::testbed::Testbed, docksim_world::testbed::TestbedError> {
+        docksim_world::testbed::Testbed::new(&self.world()?)
     }
 
-    /// The testbed posed ([`crate::world::testbed::Testbed::new_posed`]).
+    /// The testbed posed ([`docksim_world::testbed::Testbed::new_posed`]).
     pub fn testbed_posed(
         &self,
         gear: Option<&GearPose>,
         chaser: Option<(DVec3, glam::DMat3)>,
-    ) -> Result<crate::world::testbed::Testbed, crate::world::testbed::TestbedError> {
-        crate::world::testbed::Testbed::new_posed(&self.world()?, gear, chaser)
+    ) -> Result<docksim_world::testbed::Testbed, docksim_world::testbed::TestbedError> {
+        docksim_world::testbed::Testbed::new_posed(&self.world()?, gear, chaser)
     }
 }
 

@@ -27,7 +27,7 @@ pub const MAX_IMAGE_BYTES: u64 = 64 << 20;
 
 /// What `path` is, when it is not a regular file (`None` when it is one).
 fn not_regular(m: &fs::Metadata) -> Option<&'static str> {
-    (!m.is_file()).then(|| crate::output::kind(&m.file_type()))
+    (!m.is_file()).then(|| kind(&m.file_type()))
 }
 
 /// Human size of a byte cap (`4 MiB`).
@@ -123,4 +123,31 @@ pub fn read_frame(path: &Path, width: u32, height: u32) -> Result<RgbaImage, Str
         .decode()
         .map_err(|e| format!("not a PNG or JPEG image: {e}"))?;
     Ok(img.into_rgba8())
+}
+
+/// What a path of this type is, in words ("a FIFO", "a folder").
+pub fn kind(ft: &fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if ft.is_fifo() {
+            return "a FIFO";
+        }
+        if ft.is_socket() {
+            return "a socket";
+        }
+        if ft.is_char_device() {
+            return "a character device";
+        }
+        if ft.is_block_device() {
+            return "a block device";
+        }
+    }
+    if ft.is_dir() {
+        return "a folder";
+    }
+    if ft.is_file() {
+        return "a regular file";
+    }
+    "not a regular file"
 }
