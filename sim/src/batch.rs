@@ -637,12 +637,15 @@ fn slurm_array_shard(
 }
 
 /// Runs (or resumes) a batch; returns the summary.
-pub fn run_batch(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> {
+pub fn run_batch(scene: &Scene, opts: &BatchOptions) -> Result<Summary, BatchError> {
     run_batch_counted(scene, opts).map(|(s, _)| s)
 }
 
 /// [`run_batch`], also returning how many runs this call ran (the rest were resumed).
-pub fn run_batch_counted(scene: &Scene, opts: &BatchOptions) -> Result<(Value, usize), BatchError> {
+pub fn run_batch_counted(
+    scene: &Scene,
+    opts: &BatchOptions,
+) -> Result<(Summary, usize), BatchError> {
     if opts.runs == 0 {
         return Err(BatchError::Option("--runs must be at least 1".into()));
     }
@@ -871,13 +874,69 @@ fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     Some(sorted[i] + (sorted[j] - sorted[i]) * f)
 }
 
+/// Quantiles of one figure over the docked runs (`None` when there is none).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Quantiles {
+    /// The largest.
+    pub max: Option<f64>,
+    /// How many.
+    pub n: usize,
+    /// Median.
+    pub p50: Option<f64>,
+    /// 90th percentile.
+    pub p90: Option<f64>,
+    /// 95th percentile.
+    pub p95: Option<f64>,
+}
+
+impl Quantiles {
+    fn of(sorted: &[f64]) -> Self {
+        Self {
+            max: sorted.last().copied(),
+            n: sorted.len(),
+            p50: quantile(sorted, 0.5),
+            p90: quantile(sorted, 0.9),
+            p95: quantile(sorted, 0.95),
+        }
+    }
+}
+
+/// A batch's `summary.json` (fields in alphabetical order: the file's key order).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Summary {
+    /// Blind time (no pose, the final move) of the docked runs, s.
+    pub blind_s_docked: Quantiles,
+    /// Docking error of the docked runs, mm.
+    pub docking_error_mm: Quantiles,
+    /// The batch's master seed.
+    pub master_seed: u64,
+    /// Runs per outcome (every outcome named, 0 when none).
+    pub outcomes: BTreeMap<String, u64>,
+    /// The prediction setting forced on every run (`None`: the scene's).
+    pub prediction: Option<bool>,
+    /// Draws the scene check refused and drew again, over all runs.
+    pub redrawn_draws: u64,
+    /// Runs summarized.
+    pub runs: u64,
+    /// Runs the batch plans.
+    pub runs_planned: u64,
+    /// Scene name.
+    pub scene: String,
+    /// Scene hash.
+    pub scene_hash: String,
+    /// Docked / runs.
+    pub success_rate: f64,
+    /// Wilson 95 % interval of the success rate.
+    pub success_wilson_95: [f64; 2],
+}
+
 /// The summary of `runs` (deduplicated by index, in index order).
-pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
+pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Summary {
     let mut by_index: BTreeMap<u64, &RunLine> = BTreeMap::new();
     for r in runs {
         by_index.entry(r.index).or_insert(r);
     }
-    let mut counts: BTreeMap<&str, u64> = BTreeMap::new();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
     for o in [
         "docked",
         "collided",
@@ -888,13 +947,13 @@ pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
         "error",
         "panic",
     ] {
-        counts.insert(o, 0);
+        counts.insert(o.to_owned(), 0);
     }
     let mut errors = Vec::new();
     let mut blind = Vec::new();
     let mut redraws = 0u64;
     for r in by_index.values() {
-        *counts.entry(r.outcome.as_str()).or_insert(0) += 1;
+        *counts.entry(r.outcome.clone()).or_insert(0) += 1;
         redraws += r.params.get("redraws").and_then(Value::as_u64).unwrap_or(0);
         if r.outcome == "docked" {
             if let Some(e) = r.docking_error_mm {
@@ -910,35 +969,23 @@ pub fn summary(manifest: &Manifest, runs: &[RunLine]) -> Value {
     let n = by_index.len() as u64;
     let k = counts.get("docked").copied().unwrap_or(0);
     let (lo, hi) = wilson(k, n);
-    json!({
-        "scene": manifest.scene,
-        "scene_hash": manifest.scene_hash,
-        "master_seed": manifest.master_seed,
-        "prediction": manifest.prediction,
-        "runs_planned": manifest.runs,
-        "runs": n,
-        "outcomes": counts,
-        "success_rate": if n > 0 { k as f64 / n as f64 } else { 0.0 },
-        "success_wilson_95": [lo, hi],
-        "docking_error_mm": {
-            "n": errors.len(),
-            "p50": quantile(&errors, 0.5),
-            "p90": quantile(&errors, 0.9),
-            "p95": quantile(&errors, 0.95),
-            "max": errors.last(),
-        },
-        "redrawn_draws": redraws,
-        "blind_s_docked": {
-            "n": blind.len(),
-            "p50": quantile(&blind, 0.5),
-            "p90": quantile(&blind, 0.9),
-            "p95": quantile(&blind, 0.95),
-            "max": blind.last(),
-        },
-    })
+    Summary {
+        blind_s_docked: Quantiles::of(&blind),
+        docking_error_mm: Quantiles::of(&errors),
+        master_seed: manifest.master_seed,
+        outcomes: counts,
+        prediction: manifest.prediction,
+        redrawn_draws: redraws,
+        runs: n,
+        runs_planned: manifest.runs,
+        scene: manifest.scene.clone(),
+        scene_hash: manifest.scene_hash.clone(),
+        success_rate: if n > 0 { k as f64 / n as f64 } else { 0.0 },
+        success_wilson_95: [lo, hi],
+    }
 }
 
-fn write_summary(dir: &Path, manifest: &Manifest, runs: &[RunLine]) -> Result<Value, BatchError> {
+fn write_summary(dir: &Path, manifest: &Manifest, runs: &[RunLine]) -> Result<Summary, BatchError> {
     let s = summary(manifest, runs);
     let path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&s).map_err(|e| io_err(&path, e))? + "\n";
@@ -948,7 +995,7 @@ fn write_summary(dir: &Path, manifest: &Manifest, runs: &[RunLine]) -> Result<Va
 
 /// Merges shard folders into `out`: the same runs and summary one machine gives. Refuses
 /// a merge that covers fewer than the planned runs; see [`merge_with`].
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Value, BatchError> {
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, BatchError> {
     merge_with(dirs, out, false)
 }
 
@@ -1017,7 +1064,7 @@ fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
 
 /// [`merge`]; with `partial`, a merge covering fewer than the planned runs is written too
 /// (the summary's `runs` and `runs_planned` say how many of how many).
-pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Value, BatchError> {
+pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Summary, BatchError> {
     crate::output::check_dir(out).map_err(|why| io_err(out, why))?;
     if let Some(out_c) = resolved(out) {
         for d in dirs {
@@ -1133,11 +1180,45 @@ pub fn mcnemar_exact(b: u64, c: u64) -> f64 {
     (2.0 * tail).min(1.0)
 }
 
+/// The 2×2 table of paired runs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairTable {
+    /// Docked with prediction and without.
+    pub both_docked: u64,
+    /// Docked with neither.
+    pub neither: u64,
+    /// Docked only without prediction.
+    pub off_only: u64,
+    /// Docked only with prediction.
+    pub on_only: u64,
+}
+
+/// `compare.json` (fields in alphabetical order: the file's key order).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Comparison {
+    /// McNemar's exact two-sided p of the discordant pairs.
+    pub mcnemar_exact_p: f64,
+    /// Pairs compared.
+    pub pairs: u64,
+    /// The arm without prediction.
+    pub prediction_off: Summary,
+    /// The arm with prediction.
+    pub prediction_on: Summary,
+    /// Scene name.
+    pub scene: String,
+    /// Success with minus without prediction.
+    pub success_difference: f64,
+    /// Its 95 % interval (Wald on the paired difference).
+    pub success_difference_95: [f64; 2],
+    /// The 2×2 table.
+    pub table: PairTable,
+}
+
 /// Paired prediction on/off comparison (`docksim compare`): the same runs (seeds, drawn
 /// parameters) with prediction on and off, the table, the paired difference in success
 /// rate with a 95 % interval (Wald on the paired difference) and McNemar's exact test,
 /// and a plot in the style of Fig. 16 for run 0.
-pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> {
+pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Comparison, BatchError> {
     let arm = |on: bool| BatchOptions {
         out: opts.out.join(if on { "on" } else { "off" }),
         prediction: Some(on),
@@ -1190,16 +1271,21 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> 
         },
         &off,
     );
-    let result = json!({
-        "scene": scene.name,
-        "pairs": n,
-        "prediction_on": s_on,
-        "prediction_off": s_off,
-        "table": { "both_docked": both, "on_only": on_only, "off_only": off_only, "neither": neither },
-        "success_difference": d,
-        "success_difference_95": [d - half, d + half],
-        "mcnemar_exact_p": p,
-    });
+    let result = Comparison {
+        mcnemar_exact_p: p,
+        pairs: n,
+        prediction_off: s_off.clone(),
+        prediction_on: s_on.clone(),
+        scene: scene.name.clone(),
+        success_difference: d,
+        success_difference_95: [d - half, d + half],
+        table: PairTable {
+            both_docked: both,
+            neither,
+            off_only,
+            on_only,
+        },
+    };
     let path = opts.out.join("compare.json");
     let text = serde_json::to_string_pretty(&result).map_err(|e| io_err(&path, e))? + "\n";
     write_atomic(&path, text.as_bytes()).map_err(|e| io_err(&path, e))?;
@@ -1212,12 +1298,12 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Value, BatchError> 
          McNemar's exact p = {p:.4}.\n",
         scene.name,
         opts.seed,
-        s_on["success_rate"].as_f64().unwrap_or(0.0),
-        s_on["success_wilson_95"][0].as_f64().unwrap_or(0.0),
-        s_on["success_wilson_95"][1].as_f64().unwrap_or(0.0),
-        s_off["success_rate"].as_f64().unwrap_or(0.0),
-        s_off["success_wilson_95"][0].as_f64().unwrap_or(0.0),
-        s_off["success_wilson_95"][1].as_f64().unwrap_or(0.0),
+        s_on.success_rate,
+        s_on.success_wilson_95[0],
+        s_on.success_wilson_95[1],
+        s_off.success_rate,
+        s_off.success_wilson_95[0],
+        s_off.success_wilson_95[1],
         d - half,
         d + half,
     );
@@ -1524,7 +1610,7 @@ mod tests {
         ];
         assert_eq!(summary(&m, &a), summary(&m, &b));
         let s = summary(&m, &a);
-        assert_eq!(s["outcomes"]["docked"], 2);
-        assert_eq!(s["docking_error_mm"]["p50"], 2.0);
+        assert_eq!(s.outcomes["docked"], 2);
+        assert_eq!(s.docking_error_mm.p50, Some(2.0));
     }
 }

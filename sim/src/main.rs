@@ -322,14 +322,14 @@ fn run(cli: Cli) -> Result<()> {
             let started = Instant::now();
             let (summary, ran) = sim::batch::run_batch_counted(&s, &opts)?;
             let wall = started.elapsed().as_secs_f64();
-            let n = summary["runs"].as_u64().unwrap_or(0);
+            let n = summary.runs;
             println!(
                 "{} runs: success {:.3} (Wilson 95 % {:.3}-{:.3}), outcomes {}; {ran} run now in {:.1} s wall, {:.1} runs/min at --jobs {jobs}",
                 n,
-                summary["success_rate"].as_f64().unwrap_or(0.0),
-                summary["success_wilson_95"][0].as_f64().unwrap_or(0.0),
-                summary["success_wilson_95"][1].as_f64().unwrap_or(0.0),
-                summary["outcomes"],
+                summary.success_rate,
+                summary.success_wilson_95[0],
+                summary.success_wilson_95[1],
+                serde_json::to_string(&summary.outcomes).unwrap_or_default(),
                 wall,
                 60.0 * ran as f64 / wall.max(1e-9)
             );
@@ -337,10 +337,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Merge { dirs, out, partial } => {
             let summary = sim::batch::merge_with(&dirs, &out, partial)?;
-            let (n, planned) = (
-                summary["runs"].as_u64().unwrap_or(0),
-                summary["runs_planned"].as_u64().unwrap_or(0),
-            );
+            let (n, planned) = (summary.runs, summary.runs_planned);
             if n < planned {
                 eprintln!(
                     "docksim: warning: partial merge: {n} of the {planned} planned runs (--partial)"
@@ -349,7 +346,7 @@ fn run(cli: Cli) -> Result<()> {
             println!(
                 "merged {n} of {planned} planned runs into {}: success {:.3}",
                 out.display(),
-                summary["success_rate"].as_f64().unwrap_or(0.0)
+                summary.success_rate
             );
             Ok(())
         }
@@ -374,13 +371,13 @@ fn run(cli: Cli) -> Result<()> {
             let r = sim::batch::compare(&s, &opts)?;
             println!(
                 "{} pairs: success on {:.3}, off {:.3}; paired difference {:+.3} (95 % {:+.3} to {:+.3}); McNemar p = {:.3}; wrote {}",
-                r["pairs"],
-                r["prediction_on"]["success_rate"].as_f64().unwrap_or(0.0),
-                r["prediction_off"]["success_rate"].as_f64().unwrap_or(0.0),
-                r["success_difference"].as_f64().unwrap_or(0.0),
-                r["success_difference_95"][0].as_f64().unwrap_or(0.0),
-                r["success_difference_95"][1].as_f64().unwrap_or(0.0),
-                r["mcnemar_exact_p"].as_f64().unwrap_or(1.0),
+                r.pairs,
+                r.prediction_on.success_rate,
+                r.prediction_off.success_rate,
+                r.success_difference,
+                r.success_difference_95[0],
+                r.success_difference_95[1],
+                r.mcnemar_exact_p,
                 out.display()
             );
             Ok(())

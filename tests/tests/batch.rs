@@ -120,10 +120,10 @@ fn ci_gate_small_batch_of_the_default_scene() {
         ..opts(dir.path().join("ci"), 20, 2, (0, 1))
     };
     let summary = run_batch(&s, &o).expect("batch");
-    let hi = summary["success_wilson_95"][1].as_f64().expect("hi");
+    let hi = summary.success_wilson_95[1];
     eprintln!(
         "CI batch: success {} (Wilson {:?}) vs recorded {rate}",
-        summary["success_rate"], summary["success_wilson_95"]
+        summary.success_rate, summary.success_wilson_95
     );
     assert!(
         hi >= rate,
