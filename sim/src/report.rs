@@ -736,7 +736,11 @@ mod tests {
                 blind_s: Some(0.41),
                 collisions: Vec::new(),
             },
-            settings: serde_json::json!({"scene": "test", "seed": 1}),
+            settings: crate::episode::EpisodeSettings {
+                scene: "test".into(),
+                seed: 1,
+                ..Default::default()
+            },
             wall_s: 1.234,
             samples,
             frames,

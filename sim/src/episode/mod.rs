@@ -6,7 +6,9 @@
 pub mod record;
 pub mod run;
 
-pub use record::{EpisodeRecord, FrameRecord, Metrics, Outcome, PredictionCheck, Sample};
+pub use record::{
+    EpisodeRecord, EpisodeSettings, FrameRecord, Metrics, Outcome, PredictionCheck, Sample,
+};
 pub use run::{
     ChaserKinematics, EpisodeError, EpisodeOptions, run_episode, run_episode_controlled,
     run_episode_with,

@@ -146,6 +146,42 @@ pub struct Metrics {
 /// A camera frame kept for the contact sheet: time, frame, keypoints found.
 pub type KeptFrame = (f64, image::RgbaImage, Option<[[f64; 2]; 3]>);
 
+/// The settings an episode ran with (`episode.json`'s `settings`; fields in the file's
+/// key order).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct EpisodeSettings {
+    /// The gripper's capture tolerance, mm.
+    pub capture_tolerance_mm: f64,
+    /// Command period, s.
+    pub command_period_s: f64,
+    /// Commands the chaser's platform clamped to its stroke or speed.
+    pub commands_clamped: usize,
+    /// Commands the chaser's platform refused.
+    pub commands_refused: usize,
+    /// Longest episode, s.
+    pub duration_s: f64,
+    /// Mean speed of the final blind move, mm/s.
+    pub final_speed_mm_s: f64,
+    /// Phase-3 arrival speed, mm/s.
+    pub phase3_speed_mm_s: f64,
+    /// Physics step, s.
+    pub physics_dt_s: f64,
+    /// T_s, s.
+    pub pose_period_s: f64,
+    /// Whether the Z prediction was on (the paper's controller; `None` for another).
+    pub prediction: Option<bool>,
+    /// The predictor's name (the paper's controller; `None` for another).
+    pub predictor: Option<String>,
+    /// The render adapter's name.
+    pub renderer: String,
+    /// Scene name.
+    pub scene: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Solve latency, s.
+    pub solve_latency_s: f64,
+}
+
 /// Everything one episode produced.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EpisodeRecord {
@@ -158,7 +194,7 @@ pub struct EpisodeRecord {
     /// The figures.
     pub metrics: Metrics,
     /// The settings used (scene name, seed, prediction, predictor, T_s, latency...).
-    pub settings: serde_json::Value,
+    pub settings: EpisodeSettings,
     /// Wall time of the episode, s.
     pub wall_s: f64,
     /// One row per command period.

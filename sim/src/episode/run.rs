@@ -15,9 +15,9 @@ use controller::gear::GearPose;
 use controller::guidance::{ChaseParams, Chaser, ChaserPose};
 use controller::vision::Frame;
 use glam::{DMat3, DVec3, EulerRot};
-use serde_json::json;
 
 use super::record::{
+    EpisodeSettings,
     EpisodeRecord, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample, pose6,
 };
 use crate::check::{CheckError, check};
@@ -195,10 +195,8 @@ pub fn run_episode_with(
     )));
     let mut paper = PaperController::new(locator, chaser, &params);
     let mut rec = fly(&scene, opts, source, tb, &mut paper, started)?;
-    if let Some(s) = rec.settings.as_object_mut() {
-        s.insert("prediction".into(), json!(predictor != Predictor::Off));
-        s.insert("predictor".into(), json!(predictor.as_str()));
-    }
+    rec.settings.prediction = Some(predictor != Predictor::Off);
+    rec.settings.predictor = Some(predictor.as_str().to_owned());
     Ok(rec)
 }
 
@@ -510,24 +508,24 @@ fn fly(
     );
     metrics.blind_s = blind_s;
     metrics.frames_dropped = controller.frames_dropped();
-    let settings = json!({
-        "scene": scene.name,
-        "seed": episode.seed,
+    let settings = EpisodeSettings {
+        capture_tolerance_mm: chaser_cfg.gripper.capture_tolerance_mm,
+        command_period_s: ctl.command_period_s,
+        commands_clamped,
+        commands_refused: command_rejections,
+        duration_s: episode.duration_s,
+        final_speed_mm_s: ctl.final_speed_mm_s,
+        phase3_speed_mm_s: ctl.phase3_speed_mm_s,
+        physics_dt_s: dt,
+        pose_period_s: ctl.pose_period_s,
         // The paper's controller fills these in (`run_episode_with`).
-        "prediction": null,
-        "predictor": null,
-        "pose_period_s": ctl.pose_period_s,
-        "solve_latency_s": ctl.solve_latency_s,
-        "command_period_s": ctl.command_period_s,
-        "phase3_speed_mm_s": ctl.phase3_speed_mm_s,
-        "final_speed_mm_s": ctl.final_speed_mm_s,
-        "capture_tolerance_mm": chaser_cfg.gripper.capture_tolerance_mm,
-        "physics_dt_s": dt,
-        "duration_s": episode.duration_s,
-        "renderer": source.renderer().adapter_info().name,
-        "commands_refused": command_rejections,
-        "commands_clamped": commands_clamped,
-    });
+        prediction: None,
+        predictor: None,
+        renderer: source.renderer().adapter_info().name.clone(),
+        scene: scene.name.clone(),
+        seed: episode.seed,
+        solve_latency_s: ctl.solve_latency_s,
+    };
     Ok(EpisodeRecord {
         outcome,
         reason,
