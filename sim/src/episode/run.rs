@@ -17,8 +17,8 @@ use controller::vision::Frame;
 use glam::{DMat3, DVec3, EulerRot};
 
 use super::record::{
-    EpisodeSettings,
-    EpisodeRecord, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample, pose6,
+    EpisodeRecord, EpisodeSettings, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample,
+    pose6,
 };
 use crate::check::{CheckError, check};
 use crate::frames::{FrameSource, ViewKind};
