@@ -4,7 +4,7 @@
 //! in place and passed to `black_box` by reference, so no solver pays for copying it).
 //!
 //! ```text
-//! cargo bench -p controller --bench p3p
+//! cargo bench -p controller --bench p3p --features baseline
 //! ```
 //!
 //! Problems (seed 1): even ones use the gear triangle, odd ones a random triangle (300 mm cube,
