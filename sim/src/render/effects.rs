@@ -1,8 +1,18 @@
 //! Camera effects applied to rendered frames on the CPU, each off by default and each
-//! random one seeded (ChaCha8): motion blur (the mean of sub-frames over the exposure, the
+//! random one seeded: motion blur (the mean of sub-frames over the exposure, the
 //! caller renders them), Brown-Conrady lens distortion, defocus blur, exposure and gain,
 //! and Gaussian pixel noise. Order: sub-frame mean → distortion → defocus → exposure·gain →
 //! noise → 8-bit rounding, the order light meets a real camera's lens and sensor.
+//!
+//! # Noise
+//!
+//! Pixel i's channel c gets σ·z with z the standard normal sample 3i + c of the frame's
+//! counter-based field ([`noise::NoiseField`], seeded by the frame's seed): a pure function
+//! of (seed, pixel, channel), independent across pixels and channels, drawn in chunks the
+//! compiler vectorises and, for large frames, in parallel on the current rayon pool (a
+//! batch's own pool, so it never takes more threads than `--jobs`). It replaced a
+//! sequential ChaCha8 stream through `rand_distr`'s ziggurat (same statistics, other
+//! values: see the README's performance section).
 //!
 //! # Distortion
 //!
@@ -17,9 +27,11 @@
 use controller::camera::Camera;
 use glam::DVec2;
 use image::RgbaImage;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+
+pub mod noise;
+
+use noise::NoiseField;
 
 pub use crate::scene::CameraEffects;
 
@@ -121,12 +133,34 @@ impl EffectsProcessor {
         if subframes.len() == 1 && !distorted && effects.is_identity() {
             return Ok(first.clone());
         }
+        let pixels = w as usize * h as usize;
+        if 3 * pixels > u32::MAX as usize + 1 {
+            return Err(RenderError::NonFinite(
+                "frame size (over 2^32 noise samples)",
+            ));
+        }
+        let scale = (effects.exposure * effects.gain) as f32;
+        let noise = if effects.pixel_sigma > 0.0 {
+            let sigma = effects.pixel_sigma as f32;
+            if !sigma.is_finite() {
+                return Err(RenderError::NonFinite("pixel noise σ"));
+            }
+            Some((NoiseField::new(seed), sigma))
+        } else {
+            None
+        };
+        // One sub-frame, no lens and no defocus: exposure·gain, noise and rounding in one
+        // pass over the bytes (the same f32 operations, in the same order, as below).
+        let defocus = effects.defocus_sigma_px > 0.0;
+        if subframes.len() == 1 && !distorted && !defocus {
+            return Ok(finish_bytes(first, scale, noise));
+        }
         // Mean of the sub-frames.
         let n = subframes.len() as f32;
         let mut p = Planes {
             w: w as usize,
             h: h as usize,
-            rgb: vec![[0.0; 3]; w as usize * h as usize],
+            rgb: vec![[0.0; 3]; pixels],
         };
         if subframes.len() == 1 {
             // One sub-frame: its values as they are (x / 1 is x, bit for bit).
@@ -145,10 +179,9 @@ impl EffectsProcessor {
         if distorted {
             p = remap(&p, &self.lens_for(camera)?.source);
         }
-        if effects.defocus_sigma_px > 0.0 {
+        if defocus {
             gaussian_blur(&mut p, effects.defocus_sigma_px);
         }
-        let scale = (effects.exposure * effects.gain) as f32;
         if scale != 1.0 {
             for v in &mut p.rgb {
                 for c in v.iter_mut() {
@@ -156,15 +189,8 @@ impl EffectsProcessor {
                 }
             }
         }
-        if effects.pixel_sigma > 0.0 {
-            let normal = Normal::new(0.0, effects.pixel_sigma)
-                .map_err(|_| RenderError::NonFinite("pixel noise σ"))?;
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            for v in &mut p.rgb {
-                for c in v.iter_mut() {
-                    *c += normal.sample(&mut rng) as f32;
-                }
-            }
+        if let Some((field, sigma)) = noise {
+            add_noise(&mut p.rgb, field, sigma);
         }
         let mut out = RgbaImage::new(w, h);
         for (o, v) in out.pixels_mut().zip(&p.rgb) {
@@ -174,22 +200,95 @@ impl EffectsProcessor {
     }
 }
 
-/// `x.round().clamp(0.0, 255.0) as u8`, bit for bit, without libm's `roundf` (a call
-/// per channel that was 8 % of a randomized batch's time): truncation, then the half
-/// away from zero. Exact for every f32: beyond ±2^31 the cast saturates, as the clamp
-/// would; NaN gives 0 both ways.
-#[inline(always)]
-fn to_u8(x: f32) -> u8 {
-    let t = x as i32;
-    let frac = x - t as f32;
-    let r = if frac >= 0.5 {
-        t.saturating_add(1)
-    } else if frac <= -0.5 {
-        t.saturating_sub(1)
-    } else {
-        t
+/// Pixels per chunk of noise: 3 × 512 samples drawn together (6 KB, in L1).
+const CHUNK_PX: usize = 512;
+
+/// Chunks of at least this many pixels go to the rayon pool (smaller frames stay on the
+/// calling thread).
+const PARALLEL_MIN_PX: usize = 1 << 16;
+
+/// `rgb[i][c] += σ·z(3i + c)`.
+fn add_noise(rgb: &mut [[f32; 3]], field: NoiseField, sigma: f32) {
+    let chunk = |(k, px): (usize, &mut [[f32; 3]])| {
+        let mut z = [0.0f32; 3 * CHUNK_PX];
+        let z = &mut z[..3 * px.len()];
+        field.fill(noise::sample_index(k * CHUNK_PX, 0), z);
+        for (v, z) in px.iter_mut().zip(z.chunks_exact(3)) {
+            for c in 0..3 {
+                v[c] += sigma * z[c];
+            }
+        }
     };
-    r.clamp(0, 255) as u8
+    if rgb.len() >= PARALLEL_MIN_PX {
+        rgb.par_chunks_mut(CHUNK_PX).enumerate().for_each(chunk);
+    } else {
+        rgb.chunks_mut(CHUNK_PX).enumerate().for_each(chunk);
+    }
+}
+
+/// The 8-bit frame of one sub-frame `src` times `scale` plus the noise:
+/// `to_u8(f32(byte) · scale + σ·z(3i + c))`, alpha 255 (`f32(alpha) · 0 + 255`). Multiplying
+/// by a scale of 1 and adding no noise leave a value as it is, bit for bit, so this is the
+/// planes' path (scale only when not 1, noise only when on) exactly; per chunk the noise
+/// is spread to the RGBA layout so that one branch-free loop over the bytes vectorises.
+fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -> RgbaImage {
+    let (w, h) = src.dimensions();
+    let mut img = RgbaImage::new(w, h);
+    let out: &mut [u8] = &mut img;
+    let gains = [scale, scale, scale, 0.0];
+    let chunk = |(k, (o, s)): (usize, (&mut [u8], &[u8]))| {
+        let px = s.len() / 4;
+        let mut z = [0.0f32; 3 * CHUNK_PX];
+        let mut add = [0.0f32; 4 * CHUNK_PX];
+        let add = &mut add[..4 * px];
+        if let Some((field, sigma)) = noise {
+            let z = &mut z[..3 * px];
+            field.fill(noise::sample_index(k * CHUNK_PX, 0), z);
+            for (a, z) in add.chunks_exact_mut(4).zip(z.chunks_exact(3)) {
+                a.copy_from_slice(&[sigma * z[0], sigma * z[1], sigma * z[2], 255.0]);
+            }
+        } else {
+            for a in add.chunks_exact_mut(4) {
+                a[3] = 255.0;
+            }
+        }
+        for ((o, s), a) in o
+            .chunks_exact_mut(4)
+            .zip(s.chunks_exact(4))
+            .zip(add.chunks_exact(4))
+        {
+            for c in 0..4 {
+                o[c] = to_u8(f32::from(s[c]) * gains[c] + a[c]);
+            }
+        }
+    };
+    let bytes = 4 * CHUNK_PX;
+    if (w as usize) * (h as usize) >= PARALLEL_MIN_PX {
+        out.par_chunks_mut(bytes)
+            .zip(src.as_raw().par_chunks(bytes))
+            .enumerate()
+            .for_each(chunk);
+    } else {
+        out.chunks_mut(bytes)
+            .zip(src.as_raw().chunks(bytes))
+            .enumerate()
+            .for_each(chunk);
+    }
+    img
+}
+
+/// `x.round().clamp(0.0, 255.0) as u8`, bit for bit, without libm's `roundf` and without
+/// branches or saturating casts (a noisy frame's rounding is a coin toss per channel,
+/// which a branch mispredicts half the time), so that loops of it vectorise: clamped
+/// first (NaN gives 0 both ways: `max` returns the number), then c + 2^23, whose low
+/// mantissa bits are c rounded to the nearest integer with ties to even; where that
+/// rounded a tie down (c less it is exactly ½) one is added: half away from zero.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // `clamp` keeps a NaN, which `max` turns into 0.
+fn to_u8(x: f32) -> u8 {
+    let c = x.max(0.0).min(255.0);
+    let even = ((c + 8_388_608.0).to_bits() & 0x1ff) as i32;
+    (even + i32::from(c - even as f32 == 0.5)) as u8
 }
 
 impl EffectsProcessor {
@@ -274,6 +373,7 @@ fn gaussian_blur(p: &mut Planes, sigma: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use image::GenericImageView;
 
     #[test]
     fn to_u8_is_round_then_clamp_bit_for_bit() {
@@ -363,6 +463,49 @@ mod tests {
         let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
         assert!(mean.abs() < 0.2, "mean {mean}");
         assert!((sd - 5.0).abs() < 0.2, "σ {sd}");
+    }
+
+    #[test]
+    fn noise_is_the_counter_field_in_every_path() {
+        // A frame large enough for the parallel path, with exposure: each channel is
+        // to_u8(byte · scale + σ·z(3i + c)).
+        let (w, h) = (320, 256);
+        let img = RgbaImage::from_fn(w, h, |x, y| {
+            image::Rgba([(x % 251) as u8, (y % 253) as u8, ((x + y) % 256) as u8, 255])
+        });
+        let fx = CameraEffects {
+            pixel_sigma: 3.5,
+            exposure: 0.9,
+            ..Default::default()
+        };
+        let mut p = EffectsProcessor::new();
+        let out = p
+            .apply(std::slice::from_ref(&img), &cam(w, h), &fx, 99)
+            .unwrap();
+        let field = NoiseField::new(99);
+        for (i, (o, s)) in out.pixels().zip(img.pixels()).enumerate() {
+            for c in 0..3 {
+                let v = f32::from(s[c]) * 0.9 + 3.5 * field.at(noise::sample_index(i, c));
+                assert_eq!(o[c], to_u8(v), "pixel {i} channel {c}");
+            }
+            assert_eq!(o[3], 255);
+        }
+        // The sub-frame path (two identical sub-frames: their mean is the frame, bit for
+        // bit) gives the same frame.
+        let blur = CameraEffects {
+            exposure_time_s: 0.01,
+            ..fx
+        };
+        let two = p
+            .apply(&[img.clone(), img.clone()], &cam(w, h), &blur, 99)
+            .unwrap();
+        assert_eq!(two, out);
+        // And a small frame (the serial path) is the same field's start.
+        let small = img.view(0, 0, w, 8).to_image();
+        let out_small = p
+            .apply(std::slice::from_ref(&small), &cam(w, 8), &fx, 99)
+            .unwrap();
+        assert_eq!(out_small.as_raw()[..], out.as_raw()[..small.as_raw().len()]);
     }
 
     #[test]
