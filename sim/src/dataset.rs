@@ -113,10 +113,13 @@ pub struct DatasetSummary {
     pub wall_s: f64,
     /// Frames made per second this run, PNG writes included.
     pub frames_per_s: f64,
-    /// Median time to place, render (colour and two label passes) and label one frame, ms.
+    /// Median time to place and render one frame (colour with its camera effects, two
+    /// label passes, the solids) on the render thread, ms.
     pub median_frame_ms: f64,
     /// The adapter.
     pub adapter: String,
+    /// Where the time went, summed over the frames made.
+    pub stages: StageTimes,
 }
 
 /// Why a dataset run failed.
@@ -191,16 +194,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     written
 }
 
-/// Encodes `img` as an RGB PNG (fast compression).
+/// Encodes `img` as an RGB PNG (fast compression), its alpha dropped in one pass.
 pub fn encode_png(img: &RgbaImage) -> Result<Vec<u8>, image::ImageError> {
     use image::ImageEncoder;
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    let rgb = image::DynamicImage::ImageRgba8(img.clone()).into_rgb8();
+    let rgb: Vec<u8> = img
+        .as_raw()
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
     let mut out = Vec::with_capacity(rgb.len() / 2);
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub).write_image(
-        rgb.as_raw(),
-        rgb.width(),
-        rgb.height(),
+        &rgb,
+        img.width(),
+        img.height(),
         image::ExtendedColorType::Rgb8,
     )?;
     Ok(out)
@@ -305,8 +312,18 @@ fn bop_box(e: Extent) -> [i64; 4] {
 /// A label pass as per-pixel tire ids (row-major; `None`: no tire, or an anti-aliased
 /// edge pixel).
 pub fn tire_ids(img: &RgbaImage) -> Vec<Option<u8>> {
-    img.pixels()
-        .map(|p| tire_id_of(p).map(|k| k as u8))
+    // `tire_id_of` of each red level with green and blue 0, looked up.
+    let by_red: [Option<u8>; 256] =
+        std::array::from_fn(|r| tire_id_of(&image::Rgba([r as u8, 0, 0, 255])).map(|k| k as u8));
+    img.as_raw()
+        .chunks_exact(4)
+        .map(|p| {
+            if p[1] | p[2] == 0 {
+                by_red[usize::from(p[0])]
+            } else {
+                None
+            }
+        })
         .collect()
 }
 
@@ -550,6 +567,65 @@ pub fn depth_image(
 /// column-major (Fortran) order, starting with a run of zeros (0 when the first pixel is
 /// set); `{"counts": [...], "size": [h, w]}`.
 pub fn coco_rle(mask: impl Fn(usize) -> bool, w: u32, h: u32) -> Value {
+    let (w, h) = (w as usize, h as usize);
+    // The mask's box: the columns and rows outside it are zeros, counted without being
+    // read (a frame's mask is a few per cent of it).
+    let mut rows = None::<(usize, usize)>;
+    let mut cols = None::<(usize, usize)>;
+    for y in 0..h {
+        let row = y * w;
+        if let Some(x0) = (0..w).find(|&x| mask(row + x)) {
+            let x1 = (x0..w).rev().find(|&x| mask(row + x)).unwrap_or(x0);
+            rows = Some(rows.map_or((y, y), |(a, _)| (a, y)));
+            cols = Some(cols.map_or((x0, x1), |(a, b)| (a.min(x0), b.max(x1))));
+        }
+    }
+    let (Some((y0, y1)), Some((x0, x1))) = (rows, cols) else {
+        return json!({ "counts": [w * h], "size": [h, w] });
+    };
+    let mut rle = Rle::default();
+    // The zeros before the box's first column and above its top row; the box column by
+    // column, with the zeros below it and above it in the next column; the zeros after.
+    rle.add(false, x0 * h + y0);
+    for x in x0..=x1 {
+        for y in y0..=y1 {
+            rle.add(mask(y * w + x), 1);
+        }
+        if x < x1 {
+            rle.add(false, h - 1 - y1 + y0);
+        }
+    }
+    rle.add(false, (h - 1 - y1) + (w - 1 - x1) * h);
+    rle.counts.push(rle.run);
+    json!({ "counts": rle.counts, "size": [h, w] })
+}
+
+/// Run lengths being built, starting with a run of zeros.
+#[derive(Default)]
+struct Rle {
+    counts: Vec<u64>,
+    current: bool,
+    run: u64,
+}
+
+impl Rle {
+    /// `n` more pixels of value `m`.
+    fn add(&mut self, m: bool, n: usize) {
+        if n == 0 {
+            return;
+        }
+        if m != self.current {
+            self.counts.push(self.run);
+            self.run = 0;
+            self.current = m;
+        }
+        self.run += n as u64;
+    }
+}
+
+/// [`coco_rle`] as it reads every pixel (the reference the tests compare it with).
+#[cfg(test)]
+fn coco_rle_every_pixel(mask: impl Fn(usize) -> bool, w: u32, h: u32) -> Value {
     let (w, h) = (w as usize, h as usize);
     let mut counts: Vec<u64> = Vec::new();
     let mut current = false;
@@ -867,7 +943,47 @@ fn check_split(split: &str) -> Result<(), DatasetError> {
     }
 }
 
-/// A frame's images, encoded and written by the writer threads.
+/// What the render thread hands a frame's worker: the rendered frame, its two label
+/// passes and solids, and what was drawn. The worker labels, encodes and writes it.
+struct RenderedFrame {
+    k: u32,
+    rgb: RgbaImage,
+    visible_pass: RgbaImage,
+    unoccluded_pass: RgbaImage,
+    solids: Vec<Solid>,
+    gear: GearPose,
+    occluder: bool,
+    render_meta: Value,
+    /// Time to place and render it (colour and both label passes), s.
+    render_s: f64,
+}
+
+/// Per-stage wall times of the frames made, s (summed over frames; the worker stages run
+/// on two threads beside the render thread).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    /// Placing the testbed and rendering (colour with its camera effects, two label
+    /// passes, the solids), on the render thread.
+    pub render_s: f64,
+    /// Tire ids, labels, the silhouette outside the image, depth, the label line (RLE).
+    pub label_s: f64,
+    /// PNG encoding of rgb, depth, mask and mask_visib.
+    pub encode_s: f64,
+    /// Writing the files (temporary name, sync, rename) and the label line, on two I/O
+    /// threads.
+    pub write_s: f64,
+}
+
+impl StageTimes {
+    fn add(&mut self, o: &StageTimes) {
+        self.render_s += o.render_s;
+        self.label_s += o.label_s;
+        self.encode_s += o.encode_s;
+        self.write_s += o.write_s;
+    }
+}
+
+/// A frame's images as the files hold them.
 struct FrameImages {
     rgb: RgbaImage,
     depth: Vec<u16>,
@@ -891,6 +1007,40 @@ impl FrameImages {
             encode_grey_png(&mask(&self.visible), w, h, image::ExtendedColorType::L8)?,
         ])
     }
+}
+
+/// A rendered frame's labels (as [`generate`] has always made them), its images and its
+/// label line.
+fn label_rendered(
+    scene: &Scene,
+    split: &str,
+    f: RenderedFrame,
+) -> Result<(FrameImages, String), serde_json::Error> {
+    let visible = tire_ids(&f.visible_pass);
+    let unoccluded = tire_ids(&f.unoccluded_pass);
+    let l = label_frame(
+        &scene.camera,
+        &scene.gear,
+        &f.gear,
+        &visible,
+        &unoccluded,
+        &f.solids,
+        f.occluder,
+    );
+    let depth = depth_image(&scene.camera, &f.solids, &visible, &unoccluded);
+    let mut v = frame_labels_json(&scene.camera, split, f.k, &l, &visible);
+    v["scene_camera"]["docksim_render"] = f.render_meta;
+    let mut line = serde_json::to_string(&v)?;
+    line.push('\n');
+    Ok((
+        FrameImages {
+            rgb: f.rgb,
+            depth,
+            unoccluded,
+            visible,
+        },
+        line,
+    ))
 }
 
 /// Generates the dataset, or resumes it; see the module doc.
@@ -996,46 +1146,49 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     bar.inc(u64::from(resumed));
     let mut frame_ms = Vec::new();
     let mut rendered = 0u32;
-    // PNG encoding, writing and the label line run on two threads beside the renderer.
-    // The first write error stops everything: no frame is rendered or written after it.
-    let (tx, rx) = mpsc::sync_channel::<(u32, FrameImages, String)>(4);
+    // The render thread places and renders; two workers beside it label and encode each
+    // frame; two I/O threads write its files and then append its line. The first error
+    // stops everything: no frame is rendered or written after it.
+    let (tx, rx) = mpsc::sync_channel::<RenderedFrame>(2);
     let (cam_w, cam_h) = (scene.camera.width_px, scene.camera.height_px);
     let rx = Arc::new(Mutex::new(rx));
     let first_error: Mutex<Option<DatasetError>> = Mutex::new(None);
     let stopped = AtomicBool::new(false);
     let written = AtomicU32::new(0);
+    let stages = Mutex::new(StageTimes::default());
     let fail = |e: DatasetError| {
         stopped.store(true, Ordering::SeqCst);
         if let Ok(mut w) = first_error.lock() {
             w.get_or_insert(e);
         }
     };
+    // Encoded frames go to two I/O threads, which write them (a sync per file) and
+    // append their lines, so that the workers wait on the disk only when both are busy.
+    // Handed over, not queued: at most seven frames are in flight (two writing, two
+    // labelled or encoded, two queued, one rendering) when a write fails.
+    type Encoded = (u32, [Vec<u8>; 4], String, StageTimes);
+    let (io_tx, io_rx) = mpsc::sync_channel::<Encoded>(0);
+    let io_rx = Arc::new(Mutex::new(io_rx));
     let result: Result<(), DatasetError> = std::thread::scope(|s| {
         for _ in 0..2 {
-            let rx = Arc::clone(&rx);
+            let io_rx = Arc::clone(&io_rx);
             let scene_dir = scene_dir.clone();
-            let (lines_file, lpath, stopped, written, fail) =
-                (&lines_file, &lpath, &stopped, &written, &fail);
+            let (lines_file, lpath, stopped, written, fail, stages) =
+                (&lines_file, &lpath, &stopped, &written, &fail, &stages);
             s.spawn(move || {
                 loop {
-                    let job = match rx.lock() {
+                    let job = match io_rx.lock() {
                         Ok(guard) => guard.recv(),
                         Err(_) => return,
                     };
-                    let Ok((k, img, line)) = job else {
+                    let Ok((k, files, line, mut times)) = job else {
                         return;
                     };
                     if stopped.load(Ordering::SeqCst) {
                         continue;
                     }
+                    let t0 = Instant::now();
                     let paths = frame_paths(&scene_dir, k);
-                    let files = match img.encode(cam_w, cam_h) {
-                        Ok(f) => f,
-                        Err(e) => {
-                            fail(write_err(&paths[0], e));
-                            continue;
-                        }
-                    };
                     let wrote = paths.iter().zip(&files).try_for_each(|(path, bytes)| {
                         write_atomic(path, bytes).map_err(|e| write_err(path, e))
                     });
@@ -1052,10 +1205,64 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                         fail(write_err(lpath, e));
                         continue;
                     }
+                    drop(f);
                     written.fetch_add(1, Ordering::Relaxed);
+                    times.write_s = t0.elapsed().as_secs_f64();
+                    if let Ok(mut st) = stages.lock() {
+                        st.add(&times);
+                    }
                 }
             });
         }
+        for _ in 0..2 {
+            let rx = Arc::clone(&rx);
+            let io_tx = io_tx.clone();
+            let scene_dir = scene_dir.clone();
+            let (lpath, stopped, fail) = (&lpath, &stopped, &fail);
+            let split = opts.split.as_str();
+            s.spawn(move || {
+                loop {
+                    let job = match rx.lock() {
+                        Ok(guard) => guard.recv(),
+                        Err(_) => return,
+                    };
+                    let Ok(frame) = job else {
+                        return;
+                    };
+                    if stopped.load(Ordering::SeqCst) {
+                        continue;
+                    }
+                    let k = frame.k;
+                    let mut times = StageTimes {
+                        render_s: frame.render_s,
+                        ..StageTimes::default()
+                    };
+                    let t0 = Instant::now();
+                    let (img, line) = match label_rendered(scene, split, frame) {
+                        Ok(v) => v,
+                        Err(e) => {
+                            fail(write_err(lpath, e));
+                            continue;
+                        }
+                    };
+                    let t1 = Instant::now();
+                    let files = match img.encode(cam_w, cam_h) {
+                        Ok(f) => f,
+                        Err(e) => {
+                            fail(write_err(&frame_paths(&scene_dir, k)[0], e));
+                            continue;
+                        }
+                    };
+                    drop(img);
+                    times.label_s = (t1 - t0).as_secs_f64();
+                    times.encode_s = t1.elapsed().as_secs_f64();
+                    if io_tx.send((k, files, line, times)).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(io_tx);
         let mut render_all = || -> Result<(), DatasetError> {
             for k in 0..opts.frames {
                 if stopped.load(Ordering::SeqCst) {
@@ -1075,33 +1282,25 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 let mut effects = base_effects;
                 effects.pixel_sigma += d.pixel_sigma;
                 source.set_effects(effects);
-                let img = source.frame(&tb, d.noise_seed)?;
-                let visible = tire_ids(&source.label_pass(&tb, &view, true)?);
-                let unoccluded = tire_ids(&source.label_pass(&tb, &view, false)?);
+                let rgb = source.frame(&tb, d.noise_seed)?;
+                let visible_pass = source.label_pass(&tb, &view, true)?;
+                let unoccluded_pass = source.label_pass(&tb, &view, false)?;
                 let solids = source.solids(&tb, &view)?;
-                let l = label_frame(
-                    &scene.camera,
-                    &scene.gear,
-                    &tb.gear_pose(),
-                    &visible,
-                    &unoccluded,
-                    &solids,
-                    d.chaser_o3.is_some(),
-                );
-                let depth = depth_image(&scene.camera, &solids, &visible, &unoccluded);
-                let mut v = frame_labels_json(&scene.camera, &opts.split, k, &l, &visible);
-                v["scene_camera"]["docksim_render"] = d.meta(&base_effects);
-                let img = FrameImages {
-                    rgb: img,
-                    depth,
-                    unoccluded,
-                    visible,
+                let render_s = t0.elapsed().as_secs_f64();
+                frame_ms.push(render_s * 1e3);
+                let frame = RenderedFrame {
+                    k,
+                    rgb,
+                    visible_pass,
+                    unoccluded_pass,
+                    solids,
+                    gear: tb.gear_pose(),
+                    occluder: d.chaser_o3.is_some(),
+                    render_meta: d.meta(&base_effects),
+                    render_s,
                 };
-                let mut line = serde_json::to_string(&v).map_err(|e| write_err(&lpath, e))?;
-                line.push('\n');
-                frame_ms.push(t0.elapsed().as_secs_f64() * 1e3);
                 rendered += 1;
-                if tx.send((k, img, line)).is_err() {
+                if tx.send(frame).is_err() {
                     break;
                 }
                 bar.inc(1);
@@ -1144,6 +1343,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         frames_per_s: f64::from(rendered) / wall_s,
         median_frame_ms: frame_ms.get(frame_ms.len() / 2).copied().unwrap_or(0.0),
         adapter,
+        stages: stages.into_inner().unwrap_or_default(),
     })
 }
 
@@ -1578,4 +1778,72 @@ again resumes it, and the BOP and COCO files are written when every frame is com
         depth_scale = DEPTH_SCALE,
         segments = crate::render::gear::TIRE_SEGMENTS,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::RngExt;
+
+    #[test]
+    fn tire_ids_are_tire_id_of_every_pixel() {
+        // Every red level with green, blue and alpha at values around the label colours.
+        let levels = [0u8, 1, 49, 50, 100, 150, 200, 250, 255];
+        let mut px = Vec::new();
+        for r in 0..=255u8 {
+            for &g in &levels {
+                for &b in &levels {
+                    for a in [0u8, 128, 255] {
+                        px.extend_from_slice(&[r, g, b, a]);
+                    }
+                }
+            }
+        }
+        let n = (px.len() / 4) as u32;
+        let img = RgbaImage::from_raw(n, 1, px).expect("image");
+        let expected: Vec<Option<u8>> = img
+            .pixels()
+            .map(|p| tire_id_of(p).map(|k| k as u8))
+            .collect();
+        assert_eq!(tire_ids(&img), expected);
+    }
+
+    #[test]
+    fn rle_within_the_box_equals_the_rle_of_every_pixel() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (w, h) = (37u32, 23u32);
+        let n = (w * h) as usize;
+        let mut masks: Vec<Vec<bool>> = vec![vec![false; n], vec![true; n]];
+        // Boxes at the corners and edges, full-height and full-width bands, single pixels,
+        // random blobs.
+        for (x0, y0, x1, y1) in [
+            (0, 0, 0, 0),
+            (36, 22, 36, 22),
+            (0, 0, 36, 0),
+            (5, 0, 9, 22),
+            (0, 4, 36, 6),
+            (30, 10, 36, 22),
+            (3, 3, 20, 15),
+        ] {
+            masks.push(
+                (0..n)
+                    .map(|i| {
+                        let (x, y) = (i % w as usize, i / w as usize);
+                        (x0..=x1).contains(&x) && (y0..=y1).contains(&y)
+                    })
+                    .collect(),
+            );
+        }
+        for p in [0.02, 0.3, 0.9] {
+            for _ in 0..20 {
+                masks.push((0..n).map(|_| rng.random_range(0.0..1.0) < p).collect());
+            }
+        }
+        for m in &masks {
+            assert_eq!(
+                coco_rle(|i| m[i], w, h),
+                coco_rle_every_pixel(|i| m[i], w, h)
+            );
+        }
+    }
 }

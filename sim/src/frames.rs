@@ -117,9 +117,10 @@ impl FrameSource {
             subframes.push(self.renderer.render(&self.view.intrinsics, &draw)?);
         }
         match self.kind {
-            ViewKind::Camera => self
-                .processor
-                .apply(&subframes, &self.camera, &self.effects, seed),
+            ViewKind::Camera => {
+                self.processor
+                    .apply_owned(subframes, &self.camera, &self.effects, seed)
+            }
             ViewKind::Overview => Ok(subframes.swap_remove(0)),
         }
     }
@@ -139,7 +140,7 @@ impl FrameSource {
             .renderer
             .testbed_id_draw_list(testbed, view, occluders)?;
         let img = self.renderer.render(&view.intrinsics, &draw)?;
-        self.processor.distort_labels(&img, &self.camera)
+        self.processor.distort_labels_owned(img, &self.camera)
     }
 
     /// The solids the label pass with occluders draws (see

@@ -445,7 +445,7 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             eprintln!(
-                "docksim: wrote {} frames to {} ({} made now) in {:.2} s: {:.1} frames/s (PNG writes included), median {:.1} ms to place, render and label a frame on {}",
+                "docksim: wrote {} frames to {} ({} made now) in {:.2} s: {:.1} frames/s (PNG writes included), median {:.1} ms to place and render a frame on {}",
                 summary.frames,
                 out.display(),
                 summary.frames - summary.resumed,
@@ -453,6 +453,15 @@ fn run(cli: Cli) -> Result<()> {
                 summary.frames_per_s,
                 summary.median_frame_ms,
                 summary.adapter
+            );
+            let made = f64::from((summary.frames - summary.resumed).max(1));
+            let st = &summary.stages;
+            eprintln!(
+                "docksim: per frame: render {:.1} ms (render thread); label {:.1} ms, PNG encode {:.1} ms (two workers); write {:.1} ms (two I/O threads)",
+                st.render_s * 1e3 / made,
+                st.label_s * 1e3 / made,
+                st.encode_s * 1e3 / made,
+                st.write_s * 1e3 / made,
             );
             Ok(())
         }

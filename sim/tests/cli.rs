@@ -1317,7 +1317,8 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
         .and_then(|t| t.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("a frame count in {err:?}"));
-    // Two writers and four frames queued: at most seven more rendered after the failure.
+    // Two writing, two labelling, two queued, one rendering: at most seven more rendered
+    // after the failure.
     assert!(rendered <= 8, "stopped early: {rendered} of 40 rendered");
     assert!(partial_files(&out).is_empty(), "{:?}", partial_files(&out));
     let pngs = std::fs::read_dir(out.join("train_pbr/000000/rgb"))

@@ -105,6 +105,25 @@ impl EffectsProcessor {
         self.lens.as_ref().ok_or(RenderError::NonFinite("lens map"))
     }
 
+    /// [`Self::apply`] taking the sub-frames: with every effect off and no distortion the
+    /// single sub-frame is returned as it is, not copied.
+    pub fn apply_owned(
+        &mut self,
+        mut subframes: Vec<RgbaImage>,
+        camera: &Camera,
+        effects: &CameraEffects,
+        seed: u64,
+    ) -> Result<RgbaImage, RenderError> {
+        let unchanged = subframes.len() == 1
+            && camera.distortion.is_none()
+            && effects.is_identity()
+            && subframes[0].dimensions() == (camera.width_px, camera.height_px);
+        if unchanged {
+            return Ok(subframes.swap_remove(0));
+        }
+        self.apply(&subframes, camera, effects, seed)
+    }
+
     /// The frame `camera` takes: the mean of `subframes` (ideal pinhole renders, the
     /// same size), through the effects, with noise drawn from `seed`. With every effect off
     /// and no distortion a single sub-frame is returned unchanged.
@@ -236,10 +255,11 @@ fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -
     let mut img = RgbaImage::new(w, h);
     let out: &mut [u8] = &mut img;
     let gains = [scale, scale, scale, 0.0];
-    let chunk = |(k, (o, s)): (usize, (&mut [u8], &[u8]))| {
+    // Scratch per thread: the chunk's samples and what each byte gets added.
+    type Scratch = (Vec<f32>, Vec<f32>);
+    let scratch = || -> Scratch { (vec![0.0; 3 * CHUNK_PX], vec![0.0; 4 * CHUNK_PX]) };
+    let chunk = |(z, add): &mut Scratch, (k, (o, s)): (usize, (&mut [u8], &[u8]))| {
         let px = s.len() / 4;
-        let mut z = [0.0f32; 3 * CHUNK_PX];
-        let mut add = [0.0f32; 4 * CHUNK_PX];
         let add = &mut add[..4 * px];
         if let Some((field, sigma)) = noise {
             let z = &mut z[..3 * px];
@@ -249,7 +269,7 @@ fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -
             }
         } else {
             for a in add.chunks_exact_mut(4) {
-                a[3] = 255.0;
+                a.copy_from_slice(&[0.0, 0.0, 0.0, 255.0]);
             }
         }
         for ((o, s), a) in o
@@ -267,12 +287,13 @@ fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -
         out.par_chunks_mut(bytes)
             .zip(src.as_raw().par_chunks(bytes))
             .enumerate()
-            .for_each(chunk);
+            .for_each_init(scratch, chunk);
     } else {
+        let mut s = scratch();
         out.chunks_mut(bytes)
             .zip(src.as_raw().chunks(bytes))
             .enumerate()
-            .for_each(chunk);
+            .for_each(|c| chunk(&mut s, c));
     }
     img
 }
@@ -292,6 +313,19 @@ fn to_u8(x: f32) -> u8 {
 }
 
 impl EffectsProcessor {
+    /// [`Self::distort_labels`] taking the pass: without distortion it is returned as it
+    /// is, not copied.
+    pub fn distort_labels_owned(
+        &mut self,
+        labels: RgbaImage,
+        camera: &Camera,
+    ) -> Result<RgbaImage, RenderError> {
+        if camera.distortion.is_none() {
+            return Ok(labels);
+        }
+        self.distort_labels(&labels, camera)
+    }
+
     /// `labels` (an ideal pinhole label pass) through `camera`'s lens distortion, each
     /// pixel taking its source's nearest pixel (labels are never blended).
     pub fn distort_labels(

@@ -182,6 +182,8 @@ impl NoiseField {
         }
         let mut h = [0u32; BLOCK];
         let mut tails = [0u16; BLOCK];
+        let mut th = [0u32; BLOCK];
+        let mut tz = [0.0f32; BLOCK];
         for (b, block) in out.chunks_mut(BLOCK).enumerate() {
             let start = first.wrapping_add((b * BLOCK) as u32);
             let h = &mut h[..block.len()];
@@ -213,8 +215,6 @@ impl NoiseField {
             }
             // The tails (15 % of samples), gathered, computed in one vectorised loop and
             // put back.
-            let mut th = [0u32; BLOCK];
-            let mut tz = [0.0f32; BLOCK];
             for (d, &t) in th.iter_mut().zip(&tails[..n_tails]) {
                 *d = h[usize::from(t)];
             }
