@@ -406,6 +406,19 @@ pub struct Manifest {
     pub prediction: Option<bool>,
     /// Shard index and count (`[0, 1]`: the whole batch).
     pub shard: [u64; 2],
+    /// [`MODEL_VERSION`] of the docksim that ran it (1 when the manifest has none).
+    #[serde(default = "first_model_version")]
+    pub model_version: u32,
+}
+
+/// The simulated testbed's version, bumped whenever the same scene and seed would give
+/// other runs (physics, rendering, sensor model, controller), so that a batch never
+/// resumes or merges runs of two models: 2 added the gear's struts, axles and belly
+/// and the counter-based pixel noise.
+pub const MODEL_VERSION: u32 = 2;
+
+fn first_model_version() -> u32 {
+    1
 }
 
 /// Most runs in one batch (`--runs`).
@@ -682,6 +695,7 @@ pub fn run_batch_counted(
         runs: opts.runs,
         prediction: opts.prediction,
         shard: [opts.shard.0, opts.shard.1],
+        model_version: MODEL_VERSION,
     };
     let mpath = opts.out.join("batch.json");
     let rpath = opts.out.join("runs.jsonl");
@@ -724,6 +738,15 @@ pub fn run_batch_counted(
                 &mpath,
                 format!(
                     "holds shard {i} of {n} of this batch, but this task is shard {j} of {m}: a resubmitted Slurm array task (its shard is then taken from the new array)? give --shard-count {n} (the array task id is then the shard index) or --shard-index {i} --shard-count {n}; else use another --out"
+                ),
+            ));
+        }
+        if old.model_version != manifest.model_version {
+            return Err(io_err(
+                &mpath,
+                format!(
+                    "holds a batch of another docksim model (version {}; this docksim runs version {}, see `MODEL_VERSION`): its runs would not match new ones; use another --out",
+                    old.model_version, manifest.model_version
                 ),
             ));
         }
@@ -1262,6 +1285,7 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Comparison, BatchEr
         runs: opts.runs,
         prediction: Some(true),
         shard: [0, 1],
+        model_version: MODEL_VERSION,
     };
     let s_on = summary(&m, &on);
     let s_off = summary(
@@ -1591,6 +1615,7 @@ mod tests {
             runs: 3,
             prediction: None,
             shard: [0, 1],
+            model_version: MODEL_VERSION,
         };
         let line = |i: u64, o: &str, e: Option<f64>, w: f64| RunLine {
             docking_error_mm: e,

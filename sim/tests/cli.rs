@@ -389,6 +389,7 @@ fn fake_batch(
         runs,
         prediction: None,
         shard: [shard.0, shard.1],
+        model_version: sim::batch::MODEL_VERSION,
     };
     std::fs::create_dir_all(dir).expect("mkdir");
     std::fs::write(
@@ -1385,4 +1386,40 @@ fn dataset_undistorted_frames_are_the_pinhole_cameras() {
         rgb_flag != rgb_lens,
         "the lens left no trace in the distorted frame"
     );
+}
+
+/// A batch folder written by an earlier docksim model (its batch.json has no
+/// `model_version`: version 1) is never resumed into: its runs came from another physics,
+/// rendering and sensor model.
+#[test]
+fn a_batch_of_an_earlier_model_is_not_resumed() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("old");
+    let scene = sim::Scene::load(&root().join(SCENE)).expect("scene");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    let old = serde_json::json!({
+        "scene": scene.name,
+        "scene_hash": sim::batch::scene_hash(&scene),
+        "master_seed": 1,
+        "runs": 2,
+        "prediction": null,
+        "shard": [0, 1],
+    });
+    std::fs::write(out.join("batch.json"), old.to_string()).expect("write");
+    std::fs::write(out.join("runs.jsonl"), run_lines(&[0], 1)).expect("write");
+    let before = std::fs::read(out.join("runs.jsonl")).expect("read");
+    let o = docksim(&[
+        "batch",
+        SCENE,
+        "--runs",
+        "2",
+        "--seed",
+        "1",
+        "--out",
+        &s(&out),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("another docksim model (version 1"), "{err}");
+    assert_eq!(std::fs::read(out.join("runs.jsonl")).expect("read"), before);
 }

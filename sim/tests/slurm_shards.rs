@@ -103,6 +103,7 @@ fn finished_shard(dir: &Path, runs: u64, (i, n): (u64, u64), x: f64) {
         runs,
         prediction: None,
         shard: [i, n],
+        model_version: sim::batch::MODEL_VERSION,
     };
     std::fs::create_dir_all(dir).expect("mkdir");
     std::fs::write(
