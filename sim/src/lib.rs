@@ -4,8 +4,6 @@
 
 pub mod batch;
 pub mod dataset;
-pub mod episode;
-pub mod frames;
 pub mod output;
 pub mod plot;
 pub mod report;
@@ -13,6 +11,9 @@ pub mod report;
 /// The scene files, motion, distributions, input and check (the `docksim-scene` crate).
 pub use docksim_scene::{Scene, SceneError, check, distributions, input, motion, scene};
 
+/// The closed-loop episode and camera frames (the `docksim-episode` crate).
+pub use docksim_episode as episode;
+pub use docksim_episode::frames;
 /// The renderer (the `docksim-render` crate).
 pub use docksim_render as render;
 /// The testbed world (the `docksim-world` crate).

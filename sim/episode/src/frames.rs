@@ -6,11 +6,11 @@
 use controller::camera::Camera;
 use image::RgbaImage;
 
-use crate::render::{
+use docksim_render::{
     CameraEffects, EffectsProcessor, Prop, RenderError, Renderer, TestbedStyle, View,
 };
-use crate::scene::Scene;
-use crate::world::testbed::{Testbed, TestbedError};
+use docksim_scene::scene::Scene;
+use docksim_world::testbed::{Testbed, TestbedError};
 
 /// Which picture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -162,7 +162,7 @@ impl FrameSource {
         &mut self,
         testbed: &Testbed,
         view: &View,
-    ) -> Result<Vec<crate::render::raycast::Solid>, RenderError> {
+    ) -> Result<Vec<docksim_render::raycast::Solid>, RenderError> {
         self.renderer.testbed_solids(testbed, view, &self.props)
     }
 }

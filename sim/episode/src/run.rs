@@ -20,12 +20,12 @@ use super::record::{
     EpisodeRecord, EpisodeSettings, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample,
     pose6,
 };
-use crate::check::{CheckError, check};
 use crate::frames::{FrameSource, ViewKind};
-use crate::render::RenderError;
-use crate::scene::{Predictor, Scene};
-use crate::world::contacts::ContactKind;
-use crate::world::testbed::{LockResult, Testbed, TestbedError};
+use docksim_render::RenderError;
+use docksim_scene::check::{CheckError, check};
+use docksim_scene::scene::{Predictor, Scene};
+use docksim_world::contacts::ContactKind;
+use docksim_world::testbed::{LockResult, Testbed, TestbedError};
 
 /// Longest wait at the docking pose for the chaser's encoders to agree before the lock, s
 /// (the lock closes as soon as they do; with the set points' velocity feed-forward they
@@ -36,12 +36,12 @@ pub const SETTLE_S: f64 = 0.15;
 /// the inverse kinematics of its platform and the legs' speed limit.
 #[derive(Debug, Clone)]
 pub struct ChaserKinematics {
-    cfg: crate::scene::ChaserConfig,
+    cfg: docksim_scene::scene::ChaserConfig,
 }
 
 impl ChaserKinematics {
     /// The kinematics of the scene's chaser.
-    pub fn new(cfg: crate::scene::ChaserConfig) -> Self {
+    pub fn new(cfg: docksim_scene::scene::ChaserConfig) -> Self {
         Self { cfg }
     }
 }
@@ -51,8 +51,11 @@ impl controller::guidance::OwnKinematics for ChaserKinematics {
         if !pose.is_finite() {
             return None;
         }
-        let p =
-            crate::check::chaser_platform_pose(&self.cfg, pose.position_mm, pose.chaser_to_nav());
+        let p = docksim_world::mount::chaser_platform_pose(
+            &self.cfg,
+            pose.position_mm,
+            pose.chaser_to_nav(),
+        );
         self.cfg.platform.reachable(&p).ok()?;
         Some(self.cfg.platform.leg_lengths(&p))
     }
@@ -182,7 +185,7 @@ pub fn run_episode_with(
         settle_s: SETTLE_S,
         command_lead_s: ctl.command_period_s,
         lost_timeout_s: ctl.lost_target_timeout_s,
-        clearance_mm: crate::check::PLAN_CLEARANCE_MM,
+        clearance_mm: docksim_scene::check::PLAN_CLEARANCE_MM,
         predictor: predictor.kind(),
         phase3_standoff_mm: ctl.phase3_standoff_mm,
         start: ChaserPose {
@@ -232,7 +235,7 @@ fn prepare(
     // effects, mount and the default style, so that a run's frames never depend on the
     // runs before it.
     source.set_effects(scene.noise);
-    source.set_style(crate::render::TestbedStyle::default());
+    source.set_style(docksim_render::TestbedStyle::default());
     source.set_mount_error(opts.mount_error);
     let target_cfg = scene
         .target
@@ -295,7 +298,7 @@ fn fly(
     let mut taken = 0u64;
     let mut command_rejections = 0usize;
     let mut commands_clamped = 0usize;
-    let mut own_guess = crate::world::stewart::PlatformPose::HOME;
+    let mut own_guess = docksim_world::stewart::PlatformPose::HOME;
     let start_pose = ChaserPose {
         position_mm: tb.home_o3(),
         ..ChaserPose::default()
@@ -378,7 +381,7 @@ fn fly(
             }
             .map(|(o3, r)| chaser_pose_of(o3, r));
             if let Some(o) = &own {
-                own_guess = crate::check::chaser_platform_pose(
+                own_guess = docksim_world::mount::chaser_platform_pose(
                     &chaser_cfg,
                     o.position_mm,
                     o.chaser_to_nav(),
@@ -544,7 +547,7 @@ fn metrics(
     samples: &[Sample],
     frames: &[FrameRecord],
     predictions: &[PredictionCheck],
-    collisions: Vec<crate::world::contacts::ContactEvent>,
+    collisions: Vec<docksim_world::contacts::ContactEvent>,
     docking_errors: Option<[f64; 3]>,
     time_to_dock: Option<f64>,
     period: f64,

@@ -1,8 +1,9 @@
-//! One closed-loop docking episode (paper III-A2, IV, V): the target flown along its
+//! docksim's episode: one closed-loop docking episode (paper III-A2, IV, V): the target flown along its
 //! motion by its platform, camera frames rendered every T_s, the controller's vision,
 //! prediction, planning and speed control turning them into chaser commands, and the
 //! world's contact events scoring the attempt.
 
+pub mod frames;
 pub mod record;
 pub mod run;
 

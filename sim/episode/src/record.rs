@@ -5,7 +5,7 @@
 use controller::gear::GearPose;
 use serde::Serialize;
 
-use crate::world::contacts::ContactEvent;
+use docksim_world::contacts::ContactEvent;
 
 /// How an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
