@@ -55,7 +55,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
-use crate::check::chaser_home_o3;
+use crate::world::mount::chaser_home_o3;
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::raycast::{Solid, nearest};
 use crate::render::testbed::tire_id_of;

@@ -16,7 +16,7 @@ use glam::{DMat3, DVec3};
 use image::RgbaImage;
 use rand::{RngExt, SeedableRng};
 use sim::Scene;
-use sim::check::chaser_home_o3;
+use sim::world::mount::chaser_home_o3;
 use sim::frames::{FrameSource, ViewKind};
 use sim::render::View;
 use sim::render::testbed::tire_id_of;

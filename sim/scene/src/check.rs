@@ -17,10 +17,7 @@ use glam::DVec3;
 use serde::Serialize;
 
 use crate::scene::Scene;
-pub use docksim_world::mount::{
-    chaser_base_to_nav, chaser_home_o3, chaser_o3_of, chaser_platform_pose, target_base,
-    target_platform_pose,
-};
+use docksim_world::mount::{chaser_home_o3, chaser_platform_pose, target_platform_pose};
 use docksim_world::stewart::{PlatformPose, StewartGeometry};
 
 /// Sampling period of the motion profile, s.
