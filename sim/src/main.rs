@@ -308,7 +308,6 @@ fn run(cli: Cli) -> Result<()> {
             prediction,
             predictor,
         } => {
-            use std::io::IsTerminal;
             let s = with_predictor(Scene::load(&scene)?, predictor);
             let opts = sim::batch::BatchOptions {
                 runs,
@@ -317,7 +316,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: out.clone(),
                 shard: sim::batch::shard_from(shard_index, shard_count)?,
                 prediction: prediction.map(|p| p == OnOff::On),
-                progress: std::io::stderr().is_terminal(),
+                progress: terminal_progress(),
             };
             let started = Instant::now();
             let (summary, ran) = sim::batch::run_batch_counted(&s, &opts)?;
@@ -357,7 +356,6 @@ fn run(cli: Cli) -> Result<()> {
             jobs,
             out,
         } => {
-            use std::io::IsTerminal;
             let s = Scene::load(&scene)?;
             let opts = sim::batch::BatchOptions {
                 runs,
@@ -366,7 +364,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: out.clone(),
                 shard: (0, 1),
                 prediction: None,
-                progress: std::io::stderr().is_terminal(),
+                progress: terminal_progress(),
             };
             let r = sim::batch::compare(&s, &opts)?;
             println!(
@@ -429,7 +427,6 @@ fn run(cli: Cli) -> Result<()> {
             distractors,
             domain_randomization,
         } => {
-            use std::io::IsTerminal;
             let mut s = Scene::load(&scene)?;
             if undistorted {
                 // The renderer draws a pinhole image and the lens is applied after it:
@@ -445,7 +442,7 @@ fn run(cli: Cli) -> Result<()> {
                 randomize_lighting: randomize_lighting || domain_randomization,
                 randomize_noise: randomize_noise || domain_randomization,
                 occluded_fraction,
-                progress: std::io::stderr().is_terminal(),
+                progress: terminal_progress(),
                 split,
                 domain: sim::dataset::DomainRandomization {
                     materials: randomize_materials || domain_randomization,
@@ -789,4 +786,45 @@ fn locate(image_path: &Path, scene_path: &Path, pretty: bool) -> Result<()> {
     };
     println!("{text}");
     Ok(())
+}
+
+/// A progress bar on stderr when it is a terminal (indicatif), else none.
+fn terminal_progress() -> sim::output::ProgressSink {
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        sim::output::ProgressSink::new(std::sync::Arc::new(Bar::default()))
+    } else {
+        sim::output::ProgressSink::default()
+    }
+}
+
+/// [`sim::output::Progress`] drawn by indicatif.
+#[derive(Debug, Default)]
+struct Bar(std::sync::OnceLock<indicatif::ProgressBar>);
+
+impl sim::output::Progress for Bar {
+    fn start(&self, unit: &str, total: u64) {
+        let b = indicatif::ProgressBar::new(total);
+        if let Ok(st) = indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} {unit} {{pos}}/{{len}} [{{bar:30}}] {{per_sec}} eta {{eta}} {{msg}}"
+        )) {
+            b.set_style(st.progress_chars("=> "));
+        }
+        let _ = self.0.set(b);
+    }
+
+    fn advance(&self, n: u64, message: &str) {
+        if let Some(b) = self.0.get() {
+            if !message.is_empty() {
+                b.set_message(message.to_owned());
+            }
+            b.inc(n);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = self.0.get() {
+            b.finish_and_clear();
+        }
+    }
 }

@@ -16,10 +16,10 @@ use glam::{DMat3, DVec3};
 use image::RgbaImage;
 use rand::{RngExt, SeedableRng};
 use sim::Scene;
-use sim::world::mount::chaser_home_o3;
 use sim::frames::{FrameSource, ViewKind};
 use sim::render::View;
 use sim::render::testbed::tire_id_of;
+use sim::world::mount::chaser_home_o3;
 use sim::world::testbed::Testbed;
 
 fn scene(name: &str) -> Scene {
@@ -279,7 +279,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
         randomize_lighting: true,
         randomize_noise: false,
         occluded_fraction: 0.5,
-        progress: false,
+        progress: Default::default(),
         split: sim::dataset::DEFAULT_SPLIT.into(),
         domain: Default::default(),
     };
@@ -451,7 +451,7 @@ fn dataset_into_an_unwritable_folder_is_refused() {
             randomize_lighting: false,
             randomize_noise: false,
             occluded_fraction: 0.0,
-            progress: false,
+            progress: Default::default(),
             split: sim::dataset::DEFAULT_SPLIT.into(),
             domain: Default::default(),
         },
@@ -639,7 +639,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         randomize_lighting: true,
         randomize_noise: true,
         occluded_fraction: 0.7,
-        progress: false,
+        progress: Default::default(),
         split: "train_pbr".into(),
         // Distractors, textures and materials: their pixels must follow the labels too.
         domain: sim::dataset::DomainRandomization {

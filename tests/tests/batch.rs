@@ -22,7 +22,7 @@ fn opts(out: PathBuf, runs: u64, jobs: usize, shard: (u64, u64)) -> BatchOptions
         out,
         shard,
         prediction: None,
-        progress: false,
+        progress: Default::default(),
     }
 }
 

@@ -55,7 +55,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
-use crate::world::mount::chaser_home_o3;
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::raycast::{Solid, nearest};
 use crate::render::testbed::tire_id_of;
@@ -63,6 +62,7 @@ use crate::render::{
     CameraEffects, Pattern, PatternKind, Prop, PropShape, RenderError, TestbedStyle, View,
 };
 use crate::scene::Scene;
+use crate::world::mount::chaser_home_o3;
 use crate::world::testbed::TestbedError;
 
 /// BOP object id of the gear.
@@ -94,8 +94,8 @@ pub struct DatasetOptions {
     /// Fraction of frames whose chaser stands raised and level toward the docking pose
     /// without the plan's tilt, its gripper hiding part of the tires.
     pub occluded_fraction: f64,
-    /// Show a progress bar (on a terminal only).
-    pub progress: bool,
+    /// Where progress goes (nowhere by default).
+    pub progress: crate::output::ProgressSink,
     /// BOP split folder the scene goes in (`DIR/SPLIT/000000/`); [`DEFAULT_SPLIT`].
     pub split: String,
     /// Domain randomization beyond light and noise (materials, backdrop, distractors).
@@ -1376,8 +1376,9 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     let view = View::camera(&scene.camera);
     let base_effects = scene.noise;
     let started = Instant::now();
-    let bar = progress_bar(opts);
-    bar.inc(u64::from(resumed));
+    let bar = &opts.progress;
+    bar.start("frames", u64::from(opts.frames));
+    bar.advance(u64::from(resumed), "");
     let mut frame_ms = Vec::new();
     let mut rendered = 0u32;
     // The render thread places and renders; two workers beside it label and encode each
@@ -1535,7 +1536,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 if tx.send(frame).is_err() {
                     break;
                 }
-                bar.inc(1);
+                bar.advance(1, "");
             }
             Ok(())
         };
@@ -1544,7 +1545,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         r
     });
     // The writers are joined.
-    bar.finish_and_clear();
+    bar.finish();
     if let Some(e) = first_error.into_inner().ok().flatten() {
         return Err(DatasetError::Stopped {
             error: Box::new(e),
@@ -1577,19 +1578,6 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         adapter,
         stages: stages.into_inner().unwrap_or_default(),
     })
-}
-
-fn progress_bar(opts: &DatasetOptions) -> indicatif::ProgressBar {
-    if !opts.progress {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(u64::from(opts.frames));
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{spinner} frames {pos}/{len} [{bar:30}] {per_sec} eta {eta}",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
 }
 
 fn write_json(path: &Path, v: &Value) -> Result<(), DatasetError> {

@@ -387,8 +387,8 @@ pub struct BatchOptions {
     pub shard: (u64, u64),
     /// Prediction override.
     pub prediction: Option<bool>,
-    /// Show progress (on a terminal).
-    pub progress: bool,
+    /// Where progress goes (nowhere by default).
+    pub progress: crate::output::ProgressSink,
 }
 
 /// The manifest `batch.json`.
@@ -801,17 +801,8 @@ pub fn run_batch_counted(
         writeln!(file).map_err(|e| io_err(&rpath, e))?;
     }
     let file = Mutex::new(file);
-    let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(todo_len);
-        if let Ok(st) = indicatif::ProgressStyle::with_template(
-            "{spinner} runs {pos}/{len} [{bar:30}] {per_sec} eta {eta} {msg}",
-        ) {
-            b.set_style(st.progress_chars("=> "));
-        }
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let bar = &opts.progress;
+    bar.start("runs", todo_len);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -848,13 +839,12 @@ pub fn run_batch_counted(
                     return Err(());
                 }
                 recorded.fetch_add(1, Ordering::Relaxed);
-                bar.set_message(line.outcome.clone());
-                bar.inc(1);
+                bar.advance(1, &line.outcome);
                 Ok(())
             },
         )
     });
-    bar.finish_and_clear();
+    bar.finish();
     if let Some(e) = first_error.into_inner().ok().flatten() {
         let (ran, recorded) = (ran.into_inner(), recorded.into_inner());
         return Err(io_err(

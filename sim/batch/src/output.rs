@@ -94,3 +94,64 @@ pub fn image_format_of(path: &Path) -> Result<image::ImageFormat, String> {
         None => Err("has no extension: use .png or .jpg/.jpeg".into()),
     }
 }
+
+/// Where long work (a batch, a dataset) reports how far it is: the CLI draws a progress
+/// bar on a terminal; a library user may count, log, or ignore it. Every method has a
+/// default that does nothing.
+pub trait Progress: Send + Sync {
+    /// The work begins: `total` items of `unit` ("runs", "frames").
+    fn start(&self, _unit: &str, _total: u64) {}
+    /// `n` more items are done; `message` says something about the last (an outcome).
+    fn advance(&self, _n: u64, _message: &str) {}
+    /// The work ended (done or stopped).
+    fn finish(&self) {}
+}
+
+/// An optional [`Progress`] in options structs (none by default). Two sinks always
+/// compare equal: where progress goes is not part of what is computed.
+#[derive(Clone, Default)]
+pub struct ProgressSink(Option<std::sync::Arc<dyn Progress>>);
+
+impl ProgressSink {
+    /// Reports to `p`.
+    pub fn new(p: std::sync::Arc<dyn Progress>) -> Self {
+        Self(Some(p))
+    }
+
+    /// See [`Progress::start`].
+    pub fn start(&self, unit: &str, total: u64) {
+        if let Some(p) = &self.0 {
+            p.start(unit, total);
+        }
+    }
+
+    /// See [`Progress::advance`].
+    pub fn advance(&self, n: u64, message: &str) {
+        if let Some(p) = &self.0 {
+            p.advance(n, message);
+        }
+    }
+
+    /// See [`Progress::finish`].
+    pub fn finish(&self) {
+        if let Some(p) = &self.0 {
+            p.finish();
+        }
+    }
+}
+
+impl std::fmt::Debug for ProgressSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "ProgressSink(some)"
+        } else {
+            "ProgressSink(none)"
+        })
+    }
+}
+
+impl PartialEq for ProgressSink {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
+}
