@@ -106,3 +106,42 @@ fn fs_main(f: VertexOut) -> @location(0) vec4<f32> {
     }
     return vec4<f32>(mix(f.colour, f.colour2, t), 1.0);
 }
+
+// The plain pipeline (every instance without a texture: the closed loop's frames and all
+// label passes): the same lighting, no texture inputs, so a software rasterizer
+// interpolates one colour per fragment.
+struct PlainIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) m0: vec4<f32>,
+    @location(3) m1: vec4<f32>,
+    @location(4) m2: vec4<f32>,
+    @location(5) m3: vec4<f32>,
+    @location(6) colour: vec4<f32>,
+};
+
+struct PlainOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) colour: vec3<f32>,
+};
+
+@vertex
+fn vs_plain(v: PlainIn) -> PlainOut {
+    let m = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
+    let p = m * vec4<f32>(v.position, 1.0);
+    var n = normalize((m * vec4<f32>(v.normal, 0.0)).xyz);
+    if dot(n, -p.xyz) < 0.0 {
+        n = -n;
+    }
+    let lambert = max(dot(n, g.to_light.xyz), 0.0);
+    let shade = g.shading.x + g.shading.y * lambert;
+    var out: PlainOut;
+    out.clip = g.proj * p;
+    out.colour = clamp(v.colour.rgb * shade * g.light_colour.rgb, vec3<f32>(0.0), vec3<f32>(1.0));
+    return out;
+}
+
+@fragment
+fn fs_plain(f: PlainOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(f.colour, 1.0);
+}
