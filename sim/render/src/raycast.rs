@@ -30,6 +30,10 @@ pub struct Solid {
     pub model: DMat4,
     /// The tire (`TireId::ALL` order) this solid is, if any.
     pub tire: Option<usize>,
+    /// The centre of a sphere holding the solid, camera frame, mm.
+    centre: DVec3,
+    /// That sphere's radius squared, mm² (a ray missing the sphere misses the solid).
+    radius_sq: f64,
 }
 
 impl Solid {
@@ -41,18 +45,48 @@ impl Solid {
         }
         let inv = a.inverse();
         let origin = -(inv * model.w_axis.truncate());
+        // Every point of the unit shape is Σ u_i·column_i with |u_x|, |u_z| ≤ ½ (cube) or
+        // ≤ 1 (cylinder) and |u_y| ≤ ½: its distance from the centre is at most the sum.
+        let (cx, cy, cz) = (a.x_axis.length(), a.y_axis.length(), a.z_axis.length());
+        let radius = match shape {
+            SolidShape::Cube => 0.5 * (cx + cy + cz),
+            SolidShape::Cylinder => cx + 0.5 * cy + cz,
+        } * (1.0 + 1e-9);
         origin.is_finite().then_some(Self {
             shape,
             inv,
             origin,
             model: *model,
             tire,
+            centre: model.w_axis.truncate(),
+            radius_sq: radius * radius,
         })
+    }
+
+    /// Whether the ray along `dir` passes within the solid's bounding sphere.
+    fn may_hit(&self, dir: DVec3) -> bool {
+        let c = self.centre;
+        let along = c.dot(dir);
+        let dd = dir.length_squared();
+        // The sphere wholly behind the camera.
+        if along < 0.0 && c.length_squared() > self.radius_sq {
+            return false;
+        }
+        // Squared distance from the centre to the ray's line.
+        c.length_squared() - along * along / dd <= self.radius_sq
     }
 
     /// Depth (mm) where the ray along `dir` (camera frame, z = 1) enters the solid, if it
     /// does in front of the camera.
     pub fn hit(&self, dir: DVec3) -> Option<f64> {
+        if !self.may_hit(dir) {
+            return None;
+        }
+        self.hit_exact(dir)
+    }
+
+    /// [`Self::hit`] without the bounding-sphere test.
+    fn hit_exact(&self, dir: DVec3) -> Option<f64> {
         let d = self.inv * dir;
         let o = self.origin;
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -114,6 +148,48 @@ pub fn nearest(solids: &[Solid], dir: DVec3) -> Option<(f64, Option<usize>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The bounding-sphere test never drops a hit: over rotated, scaled, offset solids and
+    /// rays across the view, `hit` equals the exact intersection bit for bit.
+    #[test]
+    fn the_bounding_sphere_never_drops_a_hit() {
+        let mut hits = 0;
+        for k in 0..200u32 {
+            let f = f64::from(k);
+            let rot = glam::DQuat::from_euler(
+                glam::EulerRot::ZYX,
+                0.37 * f,
+                0.21 * f + 0.1,
+                0.13 * f - 0.4,
+            );
+            let scale = DVec3::new(
+                5.0 + (f * 0.7) % 60.0,
+                3.0 + (f * 1.3) % 90.0,
+                4.0 + (f * 0.9) % 40.0,
+            );
+            let at = DVec3::new(
+                (f * 7.0) % 200.0 - 100.0,
+                (f * 11.0) % 160.0 - 80.0,
+                150.0 + (f * 13.0) % 600.0,
+            );
+            let m = DMat4::from_scale_rotation_translation(scale, rot, at);
+            for shape in [SolidShape::Cube, SolidShape::Cylinder] {
+                let solid = Solid::new(shape, &m, None).expect("solid");
+                for i in -20..=20 {
+                    for j in -20..=20 {
+                        let dir = DVec3::new(f64::from(i) * 0.02, f64::from(j) * 0.02, 1.0);
+                        let exact = solid.hit_exact(dir);
+                        assert_eq!(solid.hit(dir), exact, "solid {k} {shape:?} ray {dir}");
+                        hits += usize::from(exact.is_some());
+                    }
+                }
+            }
+        }
+        assert!(
+            hits > 10_000,
+            "{hits} hits: the test should meet the solids"
+        );
+    }
 
     #[test]
     fn hits_a_cylinder_side_and_cap_and_a_cube() {
