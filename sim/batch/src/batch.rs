@@ -32,10 +32,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use crate::dataset::write_atomic;
 use crate::distributions::Dist;
 use crate::episode::{EpisodeOptions, EpisodeRecord, run_episode_with};
 use crate::frames::{FrameSource, ViewKind};
+use crate::output::write_atomic;
 use crate::scene::Scene;
 
 /// Why a batch could not run or merge.

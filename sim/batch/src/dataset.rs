@@ -197,25 +197,7 @@ fn write_err(path: &Path, e: impl std::fmt::Display) -> DatasetError {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
-/// A target that exists and is not a regular file (a device, a FIFO, a folder) is refused.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    crate::output::check_file(path).map_err(std::io::Error::other)?;
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
-    let written = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if written.is_err() {
-        // A write that failed (a full disk) leaves no `.partial` behind.
-        let _ = fs::remove_file(&tmp);
-    }
-    written
-}
+pub use crate::output::write_atomic;
 
 /// Encodes `img` as an RGB PNG (fast compression), its alpha dropped in one pass.
 pub fn encode_png(img: &RgbaImage) -> Result<Vec<u8>, image::ImageError> {

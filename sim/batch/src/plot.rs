@@ -131,7 +131,7 @@ pub fn line_plot(
         root.present().map_err(|e| err(&e))?;
     }
     let png = encode_rgb_png(&canvas, w, h).map_err(|e| err(&e))?;
-    crate::dataset::write_atomic(path, &png).map_err(|e| err(&e))
+    crate::output::write_atomic(path, &png).map_err(|e| err(&e))
 }
 
 /// How a [`Curve`] is drawn.

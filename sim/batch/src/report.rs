@@ -17,8 +17,8 @@ use controller::guidance::plan::ChaserPose;
 use glam::DVec3;
 use plotters::prelude::*;
 
-use crate::dataset::write_atomic;
 use crate::episode::record::{EpisodeRecord, Outcome, Pose6, Sample};
+use crate::output::write_atomic;
 use crate::plot::{Curve, Panel, Stroke, panels_png, render_png_on};
 
 /// A report file that could not be written.
