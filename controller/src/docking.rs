@@ -16,7 +16,7 @@ use crate::gear::GearPose;
 use crate::guidance::{ChaseParams, Chaser, ChaserPose, Command, Mechanism, Stage, foremost_point};
 use crate::locate::{Hints, Locator, Method};
 use crate::pose::fit::{Occluder, PoseStd};
-use crate::vision::Frame;
+use crate::vision::{Frame, PixelRect};
 
 /// What a controller made of one frame (for the record; the controller keeps its pose).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -35,6 +35,9 @@ pub struct FrameReport {
     pub rms_px: Option<f64>,
     /// Standard deviations of the pose from its outline fit.
     pub std: Option<PoseStd>,
+    /// It was handed a partial frame (its [`DockingController::frame_region`]) and needs
+    /// the whole one: it changed nothing, and the caller hands it the whole frame next.
+    pub needs_whole_frame: bool,
 }
 
 /// The image region the chaser's own body covers, as the camera (at O1) sees it: the
@@ -94,6 +97,15 @@ pub trait DockingController {
     /// A camera frame taken at `taken_s`, delivered at `now_s` (after the solve
     /// latency).
     fn on_frame(&mut self, now_s: f64, taken_s: f64, frame: &Frame<'_>) -> FrameReport;
+    /// The pixels it will read of the frame taken at `taken_s`, asked just before
+    /// [`Self::on_frame`], so the camera may read out only those (a region of interest)
+    /// and hand over a partial frame ([`Frame::with_coverage`]). A controller handed a
+    /// partial frame either makes of it exactly what it would of the whole frame or
+    /// returns a report with [`FrameReport::needs_whole_frame`] having changed nothing.
+    /// `None` (the default): the whole frame.
+    fn frame_region(&self, _taken_s: f64) -> Option<Vec<PixelRect>> {
+        None
+    }
     /// The chaser's own pose at `now_s` from its leg encoders (`None`: no reading).
     fn on_encoders(&mut self, now_s: f64, own: Option<ChaserPose>);
     /// The set point sent at `now_s` (the pose for one command period later) and whether
@@ -142,13 +154,25 @@ impl PaperController {
     pub fn chaser(&self) -> &Chaser {
         &self.chaser
     }
+
+    /// The pose tracking starts from for a frame taken at `taken_s`: the prediction for
+    /// that time, else the last pose.
+    fn tracking_prior(&self, taken_s: f64) -> Option<GearPose> {
+        self.chaser.predictor().predict(taken_s).or(self.prior)
+    }
 }
 
 impl DockingController for PaperController {
+    fn frame_region(&self, taken_s: f64) -> Option<Vec<PixelRect>> {
+        // Where tracking reads; from scratch (no prior) the whole frame.
+        let prior = self.tracking_prior(taken_s)?;
+        self.locator.tracking_region(&prior)
+    }
+
     fn on_frame(&mut self, now_s: f64, taken_s: f64, frame: &Frame<'_>) -> FrameReport {
         // Tracking from the prediction for the frame's time (else the last pose), with
         // the region its own body covers at that time masked out.
-        let predicted = self.chaser.predictor().predict(taken_s);
+        let predicted = self.tracking_prior(taken_s);
         let occluders: Vec<Occluder> = self
             .chaser
             .own_pose_before(taken_s)
@@ -158,11 +182,17 @@ impl DockingController for PaperController {
             .into_iter()
             .collect();
         let hints = Hints {
-            prior: predicted.as_ref().or(self.prior.as_ref()),
+            prior: predicted.as_ref(),
             previous: self.prior.as_ref(),
             occluders: &occluders,
         };
         let report = match self.locator.locate_with(frame, &hints) {
+            Err(crate::Error::FrameIncomplete) => {
+                return FrameReport {
+                    needs_whole_frame: true,
+                    ..FrameReport::default()
+                };
+            }
             Ok(loc) => FrameReport {
                 pose: Some(*loc.pose()),
                 keypoints_px: Some(loc.keypoints_px.map(|p| [p.x, p.y])),
@@ -171,6 +201,7 @@ impl DockingController for PaperController {
                 method: Some(loc.method),
                 rms_px: loc.fit.as_ref().map(|f| f.rms_px),
                 std: loc.fit.as_ref().map(|f| f.std),
+                needs_whole_frame: false,
             },
             Err(e) => FrameReport {
                 pose: None,

@@ -24,6 +24,10 @@ pub enum Error {
     /// The frame's buffer does not match its stated size, or the frame is too small.
     #[error("bad frame: {0}")]
     BadFrame(String),
+    /// The frame holds only part of the image (a region of interest) and the vision
+    /// needs pixels outside it: hand it the whole frame.
+    #[error("the frame holds only its region of interest and the vision needs more of it")]
+    FrameIncomplete,
     /// The frame has no usable contrast (all black, all white, or flat).
     #[error("no target: the frame has no contrast (grey levels {min}..{max})")]
     NoContrast { min: u8, max: u8 },

@@ -26,7 +26,7 @@ use crate::error::{Error, Result};
 use crate::gear::{GearGeometry, GearPose};
 use crate::pose::fit::{self, FitOptions, FitScratch, Occluder, PoseFit};
 use crate::pose::{self, PoseConfig, PoseSolution};
-use crate::vision::{Detection, Frame, TireDetector, VisionConfig, tires};
+use crate::vision::{Detection, Frame, PixelRect, TireDetector, VisionConfig, tires};
 
 /// Search range of the outline fit from a tracking prior, pixels: the front tires sit
 /// about 290 mm from the camera, where 1° of yaw moves them 19 px; 24 px covers a
@@ -36,6 +36,11 @@ pub const TRACK_SEARCH_PX: f64 = 24.0;
 
 /// Search range of the outline fit from the blobs' P3P pose, pixels.
 pub const POLISH_SEARCH_PX: f64 = 6.0;
+
+/// How far a tracking fit's outline may move on the image and still read only inside
+/// [`Locator::tracking_region`], pixels: the search range's worth again beyond it (a fit
+/// moving further than its own search is a fit that lost its prior).
+pub const TRACK_SLACK_PX: f64 = TRACK_SEARCH_PX;
 
 /// Search range of the outline fit from a cold-start hypothesis, pixels (pseudo-tire
 /// centroids of overlapping tires can be off by a third of a tire).
@@ -306,6 +311,21 @@ impl Locator {
         &self.gear
     }
 
+    /// The pixels [`Self::locate_with`] reads when it tracks from `prior` and the fit
+    /// moves the outline less than [`TRACK_SLACK_PX`] (see [`fit::read_region`]):
+    /// handed a frame that holds only these, it tracks exactly as on the whole frame or
+    /// says [`Error::FrameIncomplete`]. `None` when they cannot be computed.
+    pub fn tracking_region(&self, prior: &GearPose) -> Option<Vec<PixelRect>> {
+        fit::read_region(
+            &self.camera,
+            &self.gear,
+            prior,
+            TRACK_SEARCH_PX,
+            TRACK_SLACK_PX,
+        )
+        .ok()
+    }
+
     /// Finds the gear in `frame` from scratch and solves its pose. `previous` feeds the
     /// continuity rule.
     pub fn locate(&mut self, frame: &Frame<'_>, previous: Option<&GearPose>) -> Result<Location> {
@@ -417,6 +437,10 @@ impl Locator {
             if Self::refusal(&f, true).is_none() {
                 return self.located(f, Some(prior), Method::Tracked, None, None, 0);
             }
+        }
+        // From scratch the whole frame is read.
+        if !frame.is_complete() {
+            return Err(Error::FrameIncomplete);
         }
         let (blobs, threshold) = self.detector.candidates_masked(frame, hints.occluders)?;
         let blob_try = tires::label(&blobs, &self.camera, &self.gear).and_then(

@@ -182,6 +182,10 @@ enum Command {
         /// The Z predictor instead of the scene's (`linear` is the paper's eq. 5-8).
         #[arg(long, value_enum)]
         predictor: Option<PredictorArg>,
+        /// Apply the camera effects to every pixel of every frame, not only to the
+        /// region the controller will read: slower, and the same summary (a check).
+        #[arg(long)]
+        whole_frames: bool,
     },
     /// Merge shard folders of one batch into one folder with one summary.
     Merge {
@@ -307,6 +311,7 @@ fn run(cli: Cli) -> Result<()> {
             shard_count,
             prediction,
             predictor,
+            whole_frames,
         } => {
             let s = with_predictor(Scene::load(&scene)?, predictor);
             let opts = sim::batch::BatchOptions {
@@ -317,6 +322,7 @@ fn run(cli: Cli) -> Result<()> {
                 shard: sim::batch::shard_from(shard_index, shard_count)?,
                 prediction: prediction.map(|p| p == OnOff::On),
                 progress: terminal_progress(),
+                whole_frames,
             };
             let started = Instant::now();
             let (summary, ran) = sim::batch::run_batch_counted(&s, &opts)?;
@@ -365,6 +371,7 @@ fn run(cli: Cli) -> Result<()> {
                 shard: (0, 1),
                 prediction: None,
                 progress: terminal_progress(),
+                whole_frames: false,
             };
             let r = sim::batch::compare(&s, &opts)?;
             println!(

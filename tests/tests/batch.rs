@@ -23,6 +23,7 @@ fn opts(out: PathBuf, runs: u64, jobs: usize, shard: (u64, u64)) -> BatchOptions
         shard,
         prediction: None,
         progress: Default::default(),
+        whole_frames: false,
     }
 }
 

@@ -86,6 +86,47 @@ fn episodes_are_deterministic() {
 }
 
 #[test]
+fn the_region_of_interest_changes_nothing_but_the_work() {
+    // With pixel noise the camera effects are computed only where the controller reads
+    // while it tracks; the episode must be the one with every pixel computed.
+    let mut s = scene("z-motion.json");
+    s.noise.pixel_sigma = 1.5;
+    let go = |whole_frames: bool| {
+        run_episode(
+            &s,
+            &EpisodeOptions {
+                whole_frames,
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (part, whole) = (go(false), go(true));
+    assert_eq!(part.outcome, Outcome::Docked, "{}", part.reason);
+    assert_eq!(whole.metrics.frames_in_part, 0);
+    let m = &part.metrics;
+    eprintln!(
+        "{} of {} frames taken in part, {} of them then whole",
+        m.frames_in_part + m.frames_in_part_retried,
+        m.frames,
+        m.frames_in_part_retried
+    );
+    // Every frame but the first (from scratch) is tracked, inside its region.
+    assert!(m.frames_in_part + 2 >= m.frames, "{m:?}");
+    assert_eq!(part.outcome, whole.outcome);
+    assert_eq!(part.reason, whole.reason);
+    assert_eq!(part.samples, whole.samples);
+    assert_eq!(part.frames, whole.frames);
+    assert_eq!(part.predictions, whole.predictions);
+    let same_work = sim::episode::Metrics {
+        frames_in_part: 0,
+        frames_in_part_retried: 0,
+        ..part.metrics.clone()
+    };
+    assert_eq!(same_work, whole.metrics);
+}
+
+#[test]
 fn an_infeasible_plan_is_refused_before_the_episode_naming_the_phase() {
     let mut s = scene("z-motion.json");
     if let Some(c) = s.chaser.as_mut() {

@@ -27,7 +27,7 @@ use serde::Serialize;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gear::{GearGeometry, GearPose};
-use crate::vision::Frame;
+use crate::vision::{Frame, PixelRect};
 
 /// Points per rim for a tire's silhouette hull.
 const RIM_POINTS: usize = 48;
@@ -289,6 +289,8 @@ pub struct FitScratch {
     hull_ids: [Vec<usize>; 4],
     boxes: [(DVec2, DVec2); 4],
     profile: Vec<f64>,
+    /// A read fell outside a partial frame's coverage.
+    strayed: bool,
 }
 
 /// The convex hull of `pts` as indices, counter-clockwise (positive signed area).
@@ -435,9 +437,10 @@ fn outline_samples(
     Ok(())
 }
 
-/// Bilinear grey level at `p` (pixel centres at +0.5), `None` outside the frame.
+/// Bilinear grey level at `p` (pixel centres at +0.5), `None` outside the frame, and
+/// `None` with `strayed` set where a partial frame does not hold the pixels.
 #[inline]
-fn grey_at(frame: &Frame<'_>, p: DVec2) -> Option<f64> {
+fn grey_at(frame: &Frame<'_>, p: DVec2, strayed: &mut bool) -> Option<f64> {
     let (x, y) = (p.x - 0.5, p.y - 0.5);
     let (w, h) = (frame.width() as f64, frame.height() as f64);
     if !(x >= 0.0 && y >= 0.0 && x < w - 1.0 && y < h - 1.0) {
@@ -446,20 +449,30 @@ fn grey_at(frame: &Frame<'_>, p: DVec2) -> Option<f64> {
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
     let (xi, yi) = (x0 as usize, y0 as usize);
+    if !frame.holds(xi, yi, 1, 1) {
+        *strayed = true;
+        return None;
+    }
     let g = |dx: usize, dy: usize| frame.gray(xi + dx, yi + dy) as f64;
     let top = g(0, 0) * (1.0 - fx) + g(1, 0) * fx;
     let bottom = g(0, 1) * (1.0 - fx) + g(1, 1) * fx;
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
-/// Grey level of the pixel holding `p`, `None` outside the frame.
+/// Grey level of the pixel holding `p`, `None` outside the frame, and `None` with
+/// `strayed` set where a partial frame does not hold it.
 #[inline]
-fn grey_nearest(frame: &Frame<'_>, p: DVec2) -> Option<f64> {
+fn grey_nearest(frame: &Frame<'_>, p: DVec2, strayed: &mut bool) -> Option<f64> {
     let (w, h) = (frame.width() as f64, frame.height() as f64);
     if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w && p.y < h) {
         return None;
     }
-    Some(frame.gray(p.x as usize, p.y as usize) as f64)
+    let (x, y) = (p.x as usize, p.y as usize);
+    if !frame.holds(x, y, 0, 0) {
+        *strayed = true;
+        return None;
+    }
+    Some(frame.gray(x, y) as f64)
 }
 
 /// Signed distance along `normal` from `px` to the nearest dark-to-bright edge within
@@ -473,11 +486,12 @@ fn find_edge(
     search: f64,
     min_contrast: f64,
     profile: &mut Vec<f64>,
+    strayed: &mut bool,
 ) -> Option<f64> {
     let m = search.ceil().max(2.0) as i64;
     profile.clear();
     for k in -m..=m {
-        profile.push(grey_nearest(frame, px + normal * k as f64)?);
+        profile.push(grey_nearest(frame, px + normal * k as f64, strayed)?);
     }
     let g = &profile[..];
     let (lo, hi) = g
@@ -514,7 +528,7 @@ fn find_edge(
     let t0 = (k as i64 - m - 1) as f64;
     let mut fine = [0.0; 4];
     for (j, v) in fine.iter_mut().enumerate() {
-        *v = grey_at(frame, px + normal * (t0 + j as f64))?;
+        *v = grey_at(frame, px + normal * (t0 + j as f64), strayed)?;
     }
     let mut found: Option<f64> = None;
     for j in 0..3 {
@@ -583,6 +597,7 @@ fn measure(
             search,
             min_contrast,
             &mut s.profile,
+            &mut s.strayed,
         );
         let mut jac = [0.0; 6];
         for (j, (rot, t)) in perturbed.iter().enumerate() {
@@ -591,7 +606,45 @@ fn measure(
         }
         rows.push((found.map(|d| -d), jac));
     }
+    if s.strayed {
+        // A partial frame lacks pixels this pose's outline needs.
+        return Err(Error::FrameIncomplete);
+    }
     Ok(())
+}
+
+/// The pixels [`fit`] from `start` with a first search of `search_px` reads while its
+/// outline moves less than `slack_px` on the image: each tire's silhouette box at `start`,
+/// grown by the search, the bilinear reach around an edge (3 px) and the slack, clipped to
+/// the image. A fit that moves further reads outside them, which a partial frame
+/// covering only these reports ([`Error::FrameIncomplete`]); so the region is a guess that
+/// saves work, never one that changes a result.
+pub fn read_region(
+    camera: &Camera,
+    gear: &GearGeometry,
+    start: &GearPose,
+    search_px: f64,
+    slack_px: f64,
+) -> Result<Vec<PixelRect>> {
+    if !start.is_finite() {
+        return Err(Error::NonFinite("the starting pose"));
+    }
+    let mut s = FitScratch::default();
+    let nav_to_cam = camera.nav_to_cam();
+    outline_samples(camera, gear, &nav_to_cam, &params(start), 5.0, &[], &mut s)?;
+    let margin = search_px.ceil().max(2.0) + 3.0 + slack_px.max(0.0);
+    Ok(s.boxes
+        .iter()
+        .filter_map(|(lo, hi)| {
+            PixelRect::around(
+                lo.to_array(),
+                hi.to_array(),
+                margin,
+                camera.width_px,
+                camera.height_px,
+            )
+        })
+        .collect())
 }
 
 /// Fits the pose to the frame's tire outlines, starting from `start`.
@@ -610,6 +663,7 @@ pub fn fit(
     let nav_to_cam = camera.nav_to_cam();
     let mut q = params(start);
     let mut search = opts.search_px.max(2.0);
+    s.strayed = false;
     let mut rows = Vec::new();
     let mut iterations = 0;
     for _ in 0..opts.max_iterations {

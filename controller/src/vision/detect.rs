@@ -89,6 +89,9 @@ impl TireDetector {
         frame: &Frame<'_>,
         occluders: &[Occluder],
     ) -> Result<(Vec<TireBlob>, u8)> {
+        if !frame.is_complete() {
+            return Err(Error::FrameIncomplete);
+        }
         let cfg = self.config;
         let s = cfg.downsample as usize;
         if (frame.width() as usize) < 8 * s || (frame.height() as usize) < 8 * s {

@@ -1,4 +1,8 @@
-//! A borrowed camera frame: tightly packed 8-bit rows in one of three layouts.
+//! A borrowed camera frame: tightly packed 8-bit rows in one of three layouts, whole or
+//! partial. A partial frame holds real pixels only inside its coverage (a list of
+//! rectangles, the region of interest a camera reads out when the controller asks for
+//! one, e.g. an industrial camera's AOI readout); readers that need more must ask for the
+//! whole frame ([`crate::Error::FrameIncomplete`]), never read what is not there.
 
 use crate::error::{Error, Result};
 
@@ -24,6 +28,58 @@ impl PixelFormat {
     }
 }
 
+/// A rectangle of pixels, columns `x0..x1` and rows `y0..y1` (half-open).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PixelRect {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// One past the last column.
+    pub x1: u32,
+    /// One past the last row.
+    pub y1: u32,
+}
+
+impl PixelRect {
+    /// The pixels of `(x0, y0)..(x1, y1)` (real pixel coordinates, pixel centres at
+    /// +0.5) grown by `margin_px` and clipped to a `width × height` image; `None` when
+    /// nothing of it is in the image or a value is not finite.
+    pub fn around(
+        lo: [f64; 2],
+        hi: [f64; 2],
+        margin_px: f64,
+        width: u32,
+        height: u32,
+    ) -> Option<Self> {
+        let clip = |v: f64, n: u32| v.clamp(0.0, f64::from(n)) as u32;
+        if !(lo.iter().chain(&hi).all(|v| v.is_finite()) && margin_px.is_finite()) {
+            return None;
+        }
+        let r = Self {
+            x0: clip((lo[0] - margin_px).floor(), width),
+            y0: clip((lo[1] - margin_px).floor(), height),
+            x1: clip((hi[0] + margin_px).ceil() + 1.0, width),
+            y1: clip((hi[1] + margin_px).ceil() + 1.0, height),
+        };
+        (r.x0 < r.x1 && r.y0 < r.y1).then_some(r)
+    }
+
+    /// Whether pixel `(x, y)` lies inside.
+    #[inline(always)]
+    pub fn contains(&self, x: usize, y: usize) -> bool {
+        x >= self.x0 as usize
+            && x < self.x1 as usize
+            && y >= self.y0 as usize
+            && y < self.y1 as usize
+    }
+
+    /// Pixels inside.
+    pub fn area(&self) -> u64 {
+        u64::from(self.x1 - self.x0) * u64::from(self.y1 - self.y0)
+    }
+}
+
 /// A camera frame borrowed from its owner (an `image` buffer, a renderer's readback).
 #[derive(Debug, Clone, Copy)]
 pub struct Frame<'a> {
@@ -31,6 +87,8 @@ pub struct Frame<'a> {
     height: u32,
     format: PixelFormat,
     data: &'a [u8],
+    /// `None`: every pixel is real; else only those inside one of these rectangles.
+    coverage: Option<&'a [PixelRect]>,
 }
 
 impl<'a> Frame<'a> {
@@ -48,7 +106,40 @@ impl<'a> Frame<'a> {
             height,
             format,
             data,
+            coverage: None,
         })
+    }
+
+    /// The same frame, holding real pixels only inside `rects` (the rest of its buffer
+    /// is not to be read).
+    pub fn with_coverage(self, rects: &'a [PixelRect]) -> Self {
+        Self {
+            coverage: Some(rects),
+            ..self
+        }
+    }
+
+    /// Whether every pixel is real.
+    pub fn is_complete(&self) -> bool {
+        self.coverage.is_none()
+    }
+
+    /// The rectangles holding real pixels (`None`: all of them).
+    pub fn coverage(&self) -> Option<&'a [PixelRect]> {
+        self.coverage
+    }
+
+    /// Whether pixels `(x, y)` and `(x + dx, y + dy)` and the rectangle between them are
+    /// real (inside one rectangle of the coverage, or the frame is complete); the
+    /// caller keeps them inside the image.
+    #[inline(always)]
+    pub fn holds(&self, x: usize, y: usize, dx: usize, dy: usize) -> bool {
+        match self.coverage {
+            None => true,
+            Some(rects) => rects
+                .iter()
+                .any(|r| r.contains(x, y) && r.contains(x + dx, y + dy)),
+        }
     }
 
     /// An `image::RgbaImage` as a frame.
@@ -58,6 +149,7 @@ impl<'a> Frame<'a> {
             height: img.height(),
             format: PixelFormat::Rgba8,
             data: img,
+            coverage: None,
         }
     }
 
@@ -68,6 +160,7 @@ impl<'a> Frame<'a> {
             height: img.height(),
             format: PixelFormat::Rgb8,
             data: img,
+            coverage: None,
         }
     }
 
@@ -78,6 +171,7 @@ impl<'a> Frame<'a> {
             height: img.height(),
             format: PixelFormat::Gray8,
             data: img,
+            coverage: None,
         }
     }
 
@@ -149,5 +243,48 @@ mod tests {
         let mut row = Vec::new();
         f.gray_row(0, 0, 2, &mut row);
         assert_eq!(row, vec![255, 77]);
+    }
+
+    #[test]
+    fn coverage_says_which_pixels_are_real() {
+        let px = [0u8; 4 * 6 * 5];
+        let f = Frame::new(6, 5, PixelFormat::Rgba8, &px).unwrap();
+        assert!(f.is_complete() && f.holds(5, 4, 0, 0));
+        let rects = [
+            PixelRect {
+                x0: 1,
+                y0: 1,
+                x1: 3,
+                y1: 3,
+            },
+            PixelRect {
+                x0: 4,
+                y0: 0,
+                x1: 6,
+                y1: 5,
+            },
+        ];
+        let p = f.with_coverage(&rects);
+        assert!(!p.is_complete());
+        assert!(p.holds(1, 1, 1, 1) && p.holds(4, 3, 1, 1));
+        // A 2×2 read straddling two rectangles, or one outside both, is not held.
+        assert!(!p.holds(2, 1, 1, 0) && !p.holds(3, 0, 0, 0) && !p.holds(0, 0, 0, 0));
+    }
+
+    #[test]
+    fn a_rect_around_a_box_is_grown_and_clipped() {
+        let r = PixelRect::around([10.2, 20.7], [30.0, 40.5], 5.0, 100, 42).unwrap();
+        assert_eq!(
+            r,
+            PixelRect {
+                x0: 5,
+                y0: 15,
+                x1: 36,
+                y1: 42
+            }
+        );
+        assert_eq!(r.area(), 31 * 27);
+        assert!(PixelRect::around([200.0, 0.0], [300.0, 10.0], 5.0, 100, 42).is_none());
+        assert!(PixelRect::around([f64::NAN, 0.0], [3.0, 1.0], 5.0, 100, 42).is_none());
     }
 }

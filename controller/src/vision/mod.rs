@@ -9,5 +9,5 @@ pub mod tires;
 
 pub use config::{Threshold, VisionConfig};
 pub use detect::{Detection, TireDetector};
-pub use frame::{Frame, PixelFormat};
+pub use frame::{Frame, PixelFormat, PixelRect};
 pub use tires::TireBlob;

@@ -320,6 +320,7 @@ pub fn run_one(
     master: u64,
     index: u64,
     prediction: Option<bool>,
+    whole_frames: bool,
     source: &mut Option<FrameSource>,
 ) -> RunLine {
     let seed = run_seed(master, index);
@@ -352,6 +353,7 @@ pub fn run_one(
         controller_camera: rd.believed,
         mount_error: rd.mount_error,
         encoder_sigma_mm: rd.encoder_sigma_mm,
+        whole_frames,
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         run_episode_with(&s, &opts, src)
@@ -389,6 +391,9 @@ pub struct BatchOptions {
     pub prediction: Option<bool>,
     /// Where progress goes (nowhere by default).
     pub progress: crate::output::ProgressSink,
+    /// Develop every frame whole ([`EpisodeOptions::whole_frames`]): the same runs,
+    /// slower.
+    pub whole_frames: bool,
 }
 
 /// The manifest `batch.json`.
@@ -820,7 +825,14 @@ pub fn run_batch_counted(
                 if stopped.load(Ordering::SeqCst) {
                     return Err(());
                 }
-                let line = run_one(scene, opts.seed, k, opts.prediction, source);
+                let line = run_one(
+                    scene,
+                    opts.seed,
+                    k,
+                    opts.prediction,
+                    opts.whole_frames,
+                    source,
+                );
                 ran.fetch_add(1, Ordering::Relaxed);
                 // The whole line, newline included, in one write.
                 let mut text = serde_json::to_string(&line).unwrap_or_default();
@@ -1344,6 +1356,7 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
             controller_camera: rd.believed,
             mount_error: rd.mount_error,
             encoder_sigma_mm: rd.encoder_sigma_mm,
+            whole_frames: opts.whole_frames,
         };
         let rec = run_episode_with(&s, &o, &mut source)
             .map_err(|e| BatchError::Option(format!("run 0 for the plot: {e}")))?;

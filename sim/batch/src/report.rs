@@ -733,6 +733,8 @@ mod tests {
                 frames: 46,
                 frames_located: 45,
                 frames_dropped: 0,
+                frames_in_part: 0,
+                frames_in_part_retried: 0,
                 blind_s: Some(0.41),
                 collisions: Vec::new(),
             },

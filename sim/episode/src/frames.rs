@@ -7,7 +7,7 @@ use controller::camera::Camera;
 use image::RgbaImage;
 
 use docksim_render::{
-    CameraEffects, EffectsProcessor, Prop, RenderError, Renderer, TestbedStyle, View,
+    CameraEffects, Developed, EffectsProcessor, Prop, RenderError, Renderer, TestbedStyle, View,
 };
 use docksim_scene::scene::Scene;
 use docksim_world::testbed::{Testbed, TestbedError};
@@ -114,6 +114,13 @@ impl FrameSource {
     /// The frame of `testbed` now; `seed` drives the pixel noise. With motion blur on, the
     /// sub-frames go back along each body's current velocity over the exposure.
     pub fn frame(&mut self, testbed: &Testbed, seed: u64) -> Result<RgbaImage, RenderError> {
+        let subframes = self.capture(testbed)?;
+        Ok(self.develop(subframes, seed, None)?.image)
+    }
+
+    /// What the sensor is exposed to now: the sub-frames of [`Self::frame`], before the
+    /// camera effects ([`Self::develop`] finishes them, later if need be).
+    pub fn capture(&mut self, testbed: &Testbed) -> Result<Vec<RgbaImage>, RenderError> {
         let offsets = match self.kind {
             ViewKind::Camera => self.effects.subframe_offsets_s(),
             ViewKind::Overview => vec![0.0],
@@ -129,12 +136,28 @@ impl FrameSource {
             )?;
             subframes.push(self.renderer.render(&self.view.intrinsics, &draw)?);
         }
+        Ok(subframes)
+    }
+
+    /// The frame from [`Self::capture`]'s sub-frames: through the camera effects (a
+    /// camera view), computing only `region`'s pixels where the effects allow (see
+    /// [`EffectsProcessor::apply_owned_in`]); exactly [`Self::frame`]'s pixels there.
+    pub fn develop(
+        &mut self,
+        mut subframes: Vec<RgbaImage>,
+        seed: u64,
+        region: Option<Vec<controller::vision::PixelRect>>,
+    ) -> Result<Developed, RenderError> {
         match self.kind {
             ViewKind::Camera => {
                 self.processor
-                    .apply_owned(subframes, &self.camera, &self.effects, seed)
+                    .apply_owned_in(subframes, &self.camera, &self.effects, seed, region)
             }
-            ViewKind::Overview => Ok(subframes.swap_remove(0)),
+            ViewKind::Overview => Ok(Developed {
+                image: subframes.swap_remove(0),
+                coverage: None,
+                subframes: None,
+            }),
         }
     }
 }

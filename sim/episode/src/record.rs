@@ -136,6 +136,12 @@ pub struct Metrics {
     pub frames_located: usize,
     /// Poses the controller dropped: their frame was taken after the final move began.
     pub frames_dropped: usize,
+    /// Frames the controller took as its region of interest alone (the camera effects
+    /// computed only there, [`controller::docking::DockingController::frame_region`]).
+    pub frames_in_part: usize,
+    /// Frames it was handed in part and then asked for whole (its fit strayed outside
+    /// the region, or it lost track and searched from scratch).
+    pub frames_in_part_retried: usize,
     /// Blind time: from the newest frame the controller used to the lock attempt, s
     /// (paper V-A: the third stage lasts less than T_s); `None` without a lock attempt.
     pub blind_s: Option<f64>,

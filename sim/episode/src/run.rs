@@ -86,6 +86,10 @@ pub struct EpisodeOptions {
     pub mount_error: Option<(DVec3, DMat3)>,
     /// Leg-encoder noise σ, mm, on each reading of each leg (0: none).
     pub encoder_sigma_mm: f64,
+    /// Develop every frame whole (the camera effects over every pixel), never only the
+    /// region the controller says it will read: slower, and the same episode (for
+    /// checking that, `docksim batch --whole-frames`).
+    pub whole_frames: bool,
 }
 
 /// Why an episode could not run (its outcome, whatever it is, is not an error).
@@ -148,7 +152,10 @@ fn chaser_pose6(p: &ChaserPose) -> Pose6 {
 struct Pending {
     taken_s: f64,
     ready_s: f64,
-    img: image::RgbaImage,
+    /// What the sensor was exposed to; developed (the camera effects) when the
+    /// controller takes the frame, only inside the region it will read if it says one.
+    subframes: Vec<image::RgbaImage>,
+    seed: u64,
     true_z: f64,
 }
 
@@ -296,6 +303,9 @@ fn fly(
     let mut blind_s: Option<f64> = None;
     let mut last_measured: Option<GearPose> = None;
     let mut taken = 0u64;
+    // Frames the controller took as its region of interest alone, and those it then
+    // asked for whole.
+    let (mut partial_frames, mut partial_retries) = (0usize, 0usize);
     let mut command_rejections = 0usize;
     let mut commands_clamped = 0usize;
     let mut own_guess = docksim_world::stewart::PlatformPose::HOME;
@@ -323,23 +333,48 @@ fn fly(
         let t = tb.time_s();
         // A frame every T_s of the world as it is now.
         if step % frame_every == 0 {
-            let img = source.frame(
-                &tb,
-                episode.seed.wrapping_mul(1_000_003).wrapping_add(taken),
-            )?;
-            taken += 1;
+            let subframes = source.capture(&tb)?;
             pending.push_back(Pending {
                 taken_s: t,
                 ready_s: t + ctl.solve_latency_s,
-                img,
+                subframes,
+                seed: episode.seed.wrapping_mul(1_000_003).wrapping_add(taken),
                 true_z: tb.gear_pose().position_mm.z,
             });
+            taken += 1;
         }
         // Solves that finished: the controller gets its frames.
         while pending.front().is_some_and(|p| p.ready_s <= t + 1e-9) {
             let Some(p) = pending.pop_front() else { break };
             let predicted = controller.predicted_target(p.taken_s);
-            let report = controller.on_frame(t, p.taken_s, &Frame::from_rgba(&p.img));
+            let keep =
+                opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES;
+            // The region the controller will read (a kept frame is shown whole).
+            let region = if keep || opts.whole_frames {
+                None
+            } else {
+                controller.frame_region(p.taken_s)
+            };
+            let mut dev = source.develop(p.subframes, p.seed, region)?;
+            let mut report = match &dev.coverage {
+                Some(c) => controller.on_frame(
+                    t,
+                    p.taken_s,
+                    &Frame::from_rgba(&dev.image).with_coverage(c),
+                ),
+                None => controller.on_frame(t, p.taken_s, &Frame::from_rgba(&dev.image)),
+            };
+            if report.needs_whole_frame {
+                let subframes = dev
+                    .subframes
+                    .take()
+                    .ok_or(EpisodeError::Missing("the sub-frames of a partial frame"))?;
+                dev = source.develop(subframes, p.seed, None)?;
+                report = controller.on_frame(t, p.taken_s, &Frame::from_rgba(&dev.image));
+                partial_retries += 1;
+            } else if dev.coverage.is_some() {
+                partial_frames += 1;
+            }
             if let Some(pose) = &report.pose {
                 if let Some(g) = predicted {
                     predictions.push(PredictionCheck {
@@ -361,8 +396,8 @@ fn fly(
                 rms_px: report.rms_px,
                 std: report.std,
             };
-            if opts.keep_frames && (frames.len() % keep_every == 0) && kept.len() < KEPT_FRAMES {
-                kept.push((p.taken_s, p.img, rec.keypoints_px));
+            if keep {
+                kept.push((p.taken_s, dev.image, rec.keypoints_px));
             }
             frames.push(rec);
         }
@@ -511,6 +546,8 @@ fn fly(
     );
     metrics.blind_s = blind_s;
     metrics.frames_dropped = controller.frames_dropped();
+    metrics.frames_in_part = partial_frames;
+    metrics.frames_in_part_retried = partial_retries;
     let settings = EpisodeSettings {
         capture_tolerance_mm: chaser_cfg.gripper.capture_tolerance_mm,
         command_period_s: ctl.command_period_s,
@@ -588,6 +625,8 @@ fn metrics(
         frames: frames.len(),
         frames_located: frames.iter().filter(|f| f.located).count(),
         frames_dropped: 0,
+        frames_in_part: 0,
+        frames_in_part_retried: 0,
         blind_s: None,
         collisions,
     }

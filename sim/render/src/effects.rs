@@ -25,6 +25,7 @@
 //! edge pixel, i.e. the background.
 
 use controller::camera::Camera;
+use controller::vision::PixelRect;
 use glam::DVec2;
 use image::RgbaImage;
 use rayon::prelude::*;
@@ -77,6 +78,19 @@ impl LensMap {
     }
 }
 
+/// A frame through the camera effects: whole (`coverage` `None`) or holding real pixels
+/// only inside `coverage` (the rest 0), for a [`controller::vision::Frame::with_coverage`].
+#[derive(Debug, Clone)]
+pub struct Developed {
+    /// The pixels.
+    pub image: RgbaImage,
+    /// Where they are real; `None`: everywhere.
+    pub coverage: Option<Vec<PixelRect>>,
+    /// The sub-frames a partial frame came from, to develop the whole frame from later;
+    /// `None` for a whole frame.
+    pub subframes: Option<Vec<RgbaImage>>,
+}
+
 /// Applies [`CameraEffects`] to rendered frames of one camera.
 #[derive(Debug, Clone, Default)]
 pub struct EffectsProcessor {
@@ -109,19 +123,14 @@ impl EffectsProcessor {
     /// single sub-frame is returned as it is, not copied.
     pub fn apply_owned(
         &mut self,
-        mut subframes: Vec<RgbaImage>,
+        subframes: Vec<RgbaImage>,
         camera: &Camera,
         effects: &CameraEffects,
         seed: u64,
     ) -> Result<RgbaImage, RenderError> {
-        let unchanged = subframes.len() == 1
-            && camera.distortion.is_none()
-            && effects.is_identity()
-            && subframes[0].dimensions() == (camera.width_px, camera.height_px);
-        if unchanged {
-            return Ok(subframes.swap_remove(0));
-        }
-        self.apply(&subframes, camera, effects, seed)
+        Ok(self
+            .apply_owned_in(subframes, camera, effects, seed, None)?
+            .image)
     }
 
     /// The frame `camera` takes: the mean of `subframes` (ideal pinhole renders, the
@@ -134,6 +143,59 @@ impl EffectsProcessor {
         effects: &CameraEffects,
         seed: u64,
     ) -> Result<RgbaImage, RenderError> {
+        Ok(self.develop(subframes, camera, effects, seed, None)?.0)
+    }
+
+    /// [`Self::apply_owned`] computing, where it can, only the pixels inside `region`
+    /// (a controller's region of interest): each of those exactly as in the whole frame,
+    /// the rest 0. Partial where the one-sub-frame, no-lens, no-defocus path applies (a
+    /// pixel there depends on its own source pixel alone); else the whole frame. The
+    /// coverage says which.
+    pub fn apply_owned_in(
+        &mut self,
+        mut subframes: Vec<RgbaImage>,
+        camera: &Camera,
+        effects: &CameraEffects,
+        seed: u64,
+        region: Option<Vec<PixelRect>>,
+    ) -> Result<Developed, RenderError> {
+        let unchanged = subframes.len() == 1
+            && camera.distortion.is_none()
+            && effects.is_identity()
+            && subframes[0].dimensions() == (camera.width_px, camera.height_px);
+        if unchanged {
+            return Ok(Developed {
+                image: subframes.swap_remove(0),
+                coverage: None,
+                subframes: None,
+            });
+        }
+        let (image, partial) =
+            self.develop(&subframes, camera, effects, seed, region.as_deref())?;
+        Ok(if partial {
+            Developed {
+                image,
+                coverage: region,
+                subframes: Some(subframes),
+            }
+        } else {
+            Developed {
+                image,
+                coverage: None,
+                subframes: None,
+            }
+        })
+    }
+
+    /// The frame through the effects; `true` when only `region`'s pixels were computed.
+    fn develop(
+        &mut self,
+        subframes: &[RgbaImage],
+        camera: &Camera,
+        effects: &CameraEffects,
+        seed: u64,
+        region: Option<&[PixelRect]>,
+    ) -> Result<(RgbaImage, bool), RenderError> {
         let first = subframes
             .first()
             .ok_or(RenderError::NonFinite("frame list (empty)"))?;
@@ -150,7 +212,7 @@ impl EffectsProcessor {
         }
         let distorted = !camera.distortion.is_none();
         if subframes.len() == 1 && !distorted && effects.is_identity() {
-            return Ok(first.clone());
+            return Ok((first.clone(), false));
         }
         let pixels = w as usize * h as usize;
         if 3 * pixels > u32::MAX as usize + 1 {
@@ -172,7 +234,7 @@ impl EffectsProcessor {
         // pass over the bytes (the same f32 operations, in the same order, as below).
         let defocus = effects.defocus_sigma_px > 0.0;
         if subframes.len() == 1 && !distorted && !defocus {
-            return Ok(finish_bytes(first, scale, noise));
+            return Ok((finish_bytes(first, scale, noise, region), region.is_some()));
         }
         // Mean of the sub-frames.
         let n = subframes.len() as f32;
@@ -215,7 +277,7 @@ impl EffectsProcessor {
         for (o, v) in out.pixels_mut().zip(&p.rgb) {
             *o = image::Rgba([to_u8(v[0]), to_u8(v[1]), to_u8(v[2]), 255]);
         }
-        Ok(out)
+        Ok((out, false))
     }
 }
 
@@ -245,25 +307,37 @@ fn add_noise(rgb: &mut [[f32; 3]], field: NoiseField, sigma: f32) {
     }
 }
 
-/// The 8-bit frame of one sub-frame `src` times `scale` plus the noise:
-/// `to_u8(f32(byte) · scale + σ·z(3i + c))`, alpha 255 (`f32(alpha) · 0 + 255`). Multiplying
-/// by a scale of 1 and adding no noise leave a value as it is, bit for bit, so this is the
-/// planes' path (scale only when not 1, noise only when on) exactly; per chunk the noise
-/// is spread to the RGBA layout so that one branch-free loop over the bytes vectorises.
-fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -> RgbaImage {
-    let (w, h) = src.dimensions();
-    let mut img = RgbaImage::new(w, h);
-    let out: &mut [u8] = &mut img;
+/// Scratch per thread of [`finish_run`]: a chunk's samples and what each byte gets added.
+type FinishScratch = (Vec<f32>, Vec<f32>);
+
+fn finish_scratch() -> FinishScratch {
+    (vec![0.0; 3 * CHUNK_PX], vec![0.0; 4 * CHUNK_PX])
+}
+
+/// Pixels `first_px..` (row-major index in the frame) of the finished frame into `o`, from
+/// the same pixels `s` of the sub-frame: `to_u8(f32(byte) · scale + σ·z(3i + c))`, alpha
+/// 255 (`f32(alpha) · 0 + 255`), in chunks of at most [`CHUNK_PX`] whose noise is spread to
+/// the RGBA layout so that one branch-free loop over the bytes vectorises. A pixel's value
+/// depends on its index alone, not on where a run starts.
+fn finish_run(
+    (z, add): &mut FinishScratch,
+    o: &mut [u8],
+    s: &[u8],
+    first_px: usize,
+    scale: f32,
+    noise: Option<(NoiseField, f32)>,
+) {
     let gains = [scale, scale, scale, 0.0];
-    // Scratch per thread: the chunk's samples and what each byte gets added.
-    type Scratch = (Vec<f32>, Vec<f32>);
-    let scratch = || -> Scratch { (vec![0.0; 3 * CHUNK_PX], vec![0.0; 4 * CHUNK_PX]) };
-    let chunk = |(z, add): &mut Scratch, (k, (o, s)): (usize, (&mut [u8], &[u8]))| {
+    for (k, (o, s)) in o
+        .chunks_mut(4 * CHUNK_PX)
+        .zip(s.chunks(4 * CHUNK_PX))
+        .enumerate()
+    {
         let px = s.len() / 4;
         let add = &mut add[..4 * px];
         if let Some((field, sigma)) = noise {
             let z = &mut z[..3 * px];
-            field.fill(noise::sample_index(k * CHUNK_PX, 0), z);
+            field.fill(noise::sample_index(first_px + k * CHUNK_PX, 0), z);
             for (a, z) in add.chunks_exact_mut(4).zip(z.chunks_exact(3)) {
                 a.copy_from_slice(&[sigma * z[0], sigma * z[1], sigma * z[2], 255.0]);
             }
@@ -281,19 +355,83 @@ fn finish_bytes(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -
                 o[c] = to_u8(f32::from(s[c]) * gains[c] + a[c]);
             }
         }
+    }
+}
+
+/// The 8-bit frame of one sub-frame `src` times `scale` plus the noise (see
+/// [`finish_run`]). Multiplying by a scale of 1 and adding no noise leave a value as it
+/// is, bit for bit, so this is the planes' path (scale only when not 1, noise only when
+/// on) exactly. With `region`, only the pixels inside its rectangles are computed (the
+/// rest stay 0), each exactly as in the whole frame.
+fn finish_bytes(
+    src: &RgbaImage,
+    scale: f32,
+    noise: Option<(NoiseField, f32)>,
+    region: Option<&[PixelRect]>,
+) -> RgbaImage {
+    let (w, h) = src.dimensions();
+    let mut img = RgbaImage::new(w, h);
+    let out: &mut [u8] = &mut img;
+    let parallel = (w as usize) * (h as usize) >= PARALLEL_MIN_PX;
+    let Some(rects) = region else {
+        let bytes = 4 * CHUNK_PX;
+        let chunk = |sc: &mut FinishScratch, (k, (o, s)): (usize, (&mut [u8], &[u8]))| {
+            finish_run(sc, o, s, k * CHUNK_PX, scale, noise);
+        };
+        if parallel {
+            out.par_chunks_mut(bytes)
+                .zip(src.as_raw().par_chunks(bytes))
+                .enumerate()
+                .for_each_init(finish_scratch, chunk);
+        } else {
+            let mut sc = finish_scratch();
+            out.chunks_mut(bytes)
+                .zip(src.as_raw().chunks(bytes))
+                .enumerate()
+                .for_each(|c| chunk(&mut sc, c));
+        }
+        return img;
     };
-    let bytes = 4 * CHUNK_PX;
-    if (w as usize) * (h as usize) >= PARALLEL_MIN_PX {
-        out.par_chunks_mut(bytes)
-            .zip(src.as_raw().par_chunks(bytes))
+    // Row by row, the union of the rectangles' spans on that row.
+    let w = w as usize;
+    let row = |sc: &mut FinishScratch, (y, (o, s)): (usize, (&mut [u8], &[u8]))| {
+        let mut spans: Vec<(usize, usize)> = rects
+            .iter()
+            .filter(|r| (r.y0 as usize..r.y1 as usize).contains(&y))
+            .map(|r| ((r.x0 as usize).min(w), (r.x1 as usize).min(w)))
+            .filter(|(a, b)| a < b)
+            .collect();
+        spans.sort_unstable();
+        let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
+        for (a, b) in spans {
+            match merged.last_mut() {
+                Some(last) if a <= last.1 => last.1 = last.1.max(b),
+                _ => merged.push((a, b)),
+            }
+        }
+        for (a, b) in merged {
+            finish_run(
+                sc,
+                &mut o[4 * a..4 * b],
+                &s[4 * a..4 * b],
+                y * w + a,
+                scale,
+                noise,
+            );
+        }
+    };
+    let covered: u64 = rects.iter().map(PixelRect::area).sum();
+    if parallel && covered >= PARALLEL_MIN_PX as u64 {
+        out.par_chunks_mut(4 * w)
+            .zip(src.as_raw().par_chunks(4 * w))
             .enumerate()
-            .for_each_init(scratch, chunk);
+            .for_each_init(finish_scratch, row);
     } else {
-        let mut s = scratch();
-        out.chunks_mut(bytes)
-            .zip(src.as_raw().chunks(bytes))
+        let mut sc = finish_scratch();
+        out.chunks_mut(4 * w)
+            .zip(src.as_raw().chunks(4 * w))
             .enumerate()
-            .for_each(|c| chunk(&mut s, c));
+            .for_each(|r| row(&mut sc, r));
     }
     img
 }
@@ -497,6 +635,78 @@ mod tests {
         let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
         assert!(mean.abs() < 0.2, "mean {mean}");
         assert!((sd - 5.0).abs() < 0.2, "σ {sd}");
+    }
+
+    #[test]
+    fn a_region_is_the_whole_frame_there_bit_for_bit_and_left_dark_elsewhere() {
+        // Large enough for the parallel paths; rectangles that overlap, touch the border
+        // and start at odd pixels; with exposure and noise.
+        let (w, h) = (640, 480);
+        let img = RgbaImage::from_fn(w, h, |x, y| {
+            image::Rgba([
+                (x % 251) as u8,
+                (y % 253) as u8,
+                ((x * 3 + y) % 256) as u8,
+                255,
+            ])
+        });
+        let fx = CameraEffects {
+            pixel_sigma: 3.0,
+            exposure: 1.1,
+            ..Default::default()
+        };
+        let rects = vec![
+            PixelRect {
+                x0: 3,
+                y0: 5,
+                x1: 301,
+                y1: 400,
+            },
+            PixelRect {
+                x0: 250,
+                y0: 100,
+                x1: 640,
+                y1: 480,
+            },
+            PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: 1,
+                y1: 1,
+            },
+        ];
+        let mut p = EffectsProcessor::new();
+        let whole = p
+            .apply(std::slice::from_ref(&img), &cam(w, h), &fx, 9)
+            .unwrap();
+        let part = p
+            .apply_owned_in(vec![img.clone()], &cam(w, h), &fx, 9, Some(rects.clone()))
+            .unwrap();
+        assert_eq!(part.coverage.as_deref(), Some(&rects[..]));
+        assert_eq!(part.subframes.as_deref(), Some(std::slice::from_ref(&img)));
+        let mut inside = 0;
+        for (x, y, px) in part.image.enumerate_pixels() {
+            if rects.iter().any(|r| r.contains(x as usize, y as usize)) {
+                assert_eq!(px, whole.get_pixel(x, y), "({x}, {y})");
+                inside += 1;
+            } else {
+                assert_eq!(px.0, [0; 4], "({x}, {y})");
+            }
+        }
+        assert!(inside > 100_000);
+        // Where a pixel depends on its neighbours (defocus), the frame comes whole.
+        let blurred = CameraEffects {
+            defocus_sigma_px: 1.0,
+            ..fx
+        };
+        let d = p
+            .apply_owned_in(vec![img.clone()], &cam(w, h), &blurred, 9, Some(rects))
+            .unwrap();
+        assert!(d.coverage.is_none() && d.subframes.is_none());
+        let full = p
+            .apply(std::slice::from_ref(&img), &cam(w, h), &blurred, 9)
+            .unwrap();
+        assert_eq!(d.image, full);
     }
 
     #[test]

@@ -19,7 +19,7 @@ pub mod testbed;
 
 pub use camera::{projection, tire_model, view_model};
 pub use device::{DrawList, Instance, Light, MeshId, Pattern, PatternKind, Renderer};
-pub use effects::{CameraEffects, EffectsProcessor};
+pub use effects::{CameraEffects, Developed, EffectsProcessor};
 pub use error::RenderError;
 pub use gear::GearStyle;
 pub use mesh::Mesh;
