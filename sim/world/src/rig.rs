@@ -1,7 +1,8 @@
 //! The articulated Rapier model of one 6-6 Stewart platform (paper II, Fig. 2-4) and its
 //! 1 mm step response. Paper II-B: "the measured overshoot of the 6-DOF platform when
 //! moving 1 mm is 9.6%, and the measured settling time is 0.014 second"; the motor gains
-//! here are tuned, by measurement with [`step_response`], to reproduce both.
+//! here are tuned, by measurement with [`step_response`], to reproduce both, and
+//! [`StepVerdict`] holds a measured response against them ([`PAPER_TOLERANCE`]: ±20 %).
 //!
 //! A real mechanism, not a teleported box: a fixed base body, six legs, a dynamic top
 //! plate, all bodies awake for good (`can_sleep(false)`: a sleeping body ignores motor
@@ -1087,6 +1088,56 @@ pub struct StepResponse {
     pub samples: Vec<(f64, f64)>,
 }
 
+/// The paper's measured overshoot of a 1 mm step (II-B), %.
+pub const PAPER_OVERSHOOT_PCT: f64 = 9.6;
+
+/// The paper's measured settling time of a 1 mm step (II-B), s.
+pub const PAPER_SETTLING_S: f64 = 0.014;
+
+/// The tolerance accepted around each of the paper's figures: ±20 % of the figure.
+pub const PAPER_TOLERANCE: f64 = 0.2;
+
+/// [`PAPER_TOLERANCE`] as it is printed (and written in `docksim step-response --json`).
+pub const PAPER_TOLERANCE_TEXT: &str = "±20 %";
+
+/// Whether `measured` lies within [`PAPER_TOLERANCE`] of the paper's figure `paper`
+/// (bounds included; a NaN or infinite `measured` never does).
+pub fn within_paper_tolerance(measured: f64, paper: f64) -> bool {
+    (measured - paper).abs() <= PAPER_TOLERANCE * paper
+}
+
+/// A [`StepResponse`] held against the paper's figures (II-B), each within
+/// [`PAPER_TOLERANCE`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepVerdict {
+    /// The overshoot is within ±20 % of [`PAPER_OVERSHOOT_PCT`].
+    pub overshoot_within: bool,
+    /// The settling time is within ±20 % of [`PAPER_SETTLING_S`].
+    pub settling_within: bool,
+}
+
+impl StepVerdict {
+    /// The verdict on a measured step response.
+    pub fn of(r: &StepResponse) -> Self {
+        Self {
+            overshoot_within: within_paper_tolerance(r.overshoot_pct, PAPER_OVERSHOOT_PCT),
+            settling_within: within_paper_tolerance(r.settling_s, PAPER_SETTLING_S),
+        }
+    }
+
+    /// Both figures are within the tolerance.
+    pub fn all_within(self) -> bool {
+        self.overshoot_within && self.settling_within
+    }
+}
+
+impl StepResponse {
+    /// This response against the paper's figures: [`StepVerdict::of`].
+    pub fn verdict(&self) -> StepVerdict {
+        StepVerdict::of(self)
+    }
+}
+
 /// How long the platform settles at home before the step, s.
 pub const SETTLE_S: f64 = 0.1;
 
@@ -1231,9 +1282,6 @@ fn analyse_step(samples: Vec<(f64, f64)>) -> StepResponse {
 mod tests {
     use super::*;
 
-    const PAPER_OVERSHOOT_PCT: f64 = 9.6;
-    const PAPER_SETTLING_S: f64 = 0.014;
-
     fn world(timing: PhysicsTiming, gravity_m_s2: DVec3) -> PhysicsWorld {
         PhysicsWorld {
             gravity: gravity_m_s2.as_vec3(),
@@ -1274,19 +1322,65 @@ mod tests {
 
     fn assert_paper_step(r: &StepResponse, what: &str) {
         let (os, ts) = (r.overshoot_pct, r.settling_s);
-        assert!(
-            (os - PAPER_OVERSHOOT_PCT).abs() <= 0.2 * PAPER_OVERSHOOT_PCT,
-            "{what}: overshoot {os:.2} %"
-        );
-        assert!(
-            (ts - PAPER_SETTLING_S).abs() <= 0.2 * PAPER_SETTLING_S,
-            "{what}: settling {ts:.4} s"
-        );
+        let verdict = r.verdict();
+        assert!(verdict.overshoot_within, "{what}: overshoot {os:.2} %");
+        assert!(verdict.settling_within, "{what}: settling {ts:.4} s");
+        assert!(verdict.all_within());
         assert!(
             (r.final_mm - 1.0).abs() < 0.005,
             "{what}: final {} mm",
             r.final_mm
         );
+    }
+
+    /// A response with the given overshoot and settling time (the rest unused).
+    fn response(overshoot_pct: f64, settling_s: f64) -> StepResponse {
+        StepResponse {
+            overshoot_pct,
+            settling_s,
+            rise_s: 0.004,
+            final_mm: 1.0,
+            samples: vec![(0.0, 0.0)],
+        }
+    }
+
+    #[test]
+    fn step_verdict_holds_each_figure_within_twenty_per_cent_of_the_paper() {
+        assert_eq!(
+            PAPER_TOLERANCE_TEXT,
+            format!("±{:.0} %", PAPER_TOLERANCE * 100.0)
+        );
+        let both = StepVerdict {
+            overshoot_within: true,
+            settling_within: true,
+        };
+        assert_eq!(response(9.6, 0.014).verdict(), both);
+        // Just inside the band on either side (9.6 ± 1.92 %, 0.014 ± 0.0028 s).
+        assert_eq!(response(7.7, 0.0113).verdict(), both);
+        assert_eq!(response(11.5, 0.0167).verdict(), both);
+        // Just outside, each figure on its own.
+        let v = response(11.6, 0.014).verdict();
+        assert!(!v.overshoot_within && v.settling_within && !v.all_within());
+        let v = response(7.6, 0.014).verdict();
+        assert!(!v.overshoot_within && v.settling_within);
+        let v = response(9.6, 0.0169).verdict();
+        assert!(v.overshoot_within && !v.settling_within && !v.all_within());
+        let v = response(9.6, 0.0111).verdict();
+        assert!(v.overshoot_within && !v.settling_within);
+        // A response that never settles, or a NaN, is never within.
+        let v = response(f64::NAN, f64::INFINITY).verdict();
+        assert_eq!(
+            v,
+            StepVerdict {
+                overshoot_within: false,
+                settling_within: false,
+            }
+        );
+        assert_eq!(StepVerdict::of(&response(9.6, 0.014)), both);
+        // The bounds themselves are inside (the binary's old `within`: `<=`).
+        assert!(within_paper_tolerance(12.0, 10.0));
+        assert!(within_paper_tolerance(8.0, 10.0));
+        assert!(!within_paper_tolerance(12.000001, 10.0));
     }
 
     #[test]

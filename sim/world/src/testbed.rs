@@ -1199,6 +1199,7 @@ mod tests {
     /// overshoot, 0.014 s settling, each ± 20 %) inside the whole testbed.
     #[test]
     fn payloads_keep_the_paper_step() {
+        use crate::rig::{PAPER_OVERSHOOT_PCT, PAPER_SETTLING_S, within_paper_tolerance};
         let s = scene();
         let rest = s.target.rest_pose();
         let mut tb = Testbed::new(&s).unwrap();
@@ -1222,9 +1223,12 @@ mod tests {
         for (what, rec) in [("target", &tr), ("chaser", &ch)] {
             let (os, ts) = overshoot_and_settling(rec);
             eprintln!("{what}: 1 mm step overshoot {os:.2} %, settling {ts:.4} s");
-            assert!((os - 9.6).abs() <= 0.2 * 9.6, "{what}: overshoot {os:.2} %");
             assert!(
-                (ts - 0.014).abs() <= 0.2 * 0.014,
+                within_paper_tolerance(os, PAPER_OVERSHOOT_PCT),
+                "{what}: overshoot {os:.2} %"
+            );
+            assert!(
+                within_paper_tolerance(ts, PAPER_SETTLING_S),
                 "{what}: settling {ts:.4} s"
             );
         }
