@@ -1,7 +1,8 @@
 //! docksim: the simulator of the visual docking testbed (Wang et al., IEEE Access 2019).
-//! This package is the `docksim` command line (`src/main.rs`: clap, anyhow and indicatif
-//! live here only) and a facade re-exporting the crates it is built from, in the order
-//! the data flows (see ARCHITECTURE.md):
+//! This package is the `docksim` command line (`src/main.rs` and `src/cli/`, one module
+//! per command, the binary's alone: clap, anyhow and indicatif live here only) and a
+//! facade re-exporting the crates it is built from, in the order the data flows (see
+//! ARCHITECTURE.md):
 //! `controller` ← [`world`] ← [`render`] ← [`scene`] ← [`episode`] ← [`batch`].
 
 /// The batch work (the `docksim-batch` crate).
