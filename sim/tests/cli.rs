@@ -19,7 +19,7 @@ fn docksim(args: &[&str]) -> Output {
 }
 
 fn locate_json(image: &str) -> serde_json::Value {
-    let out = docksim(&["locate", image, "--scene", "scenes/z-motion.json"]);
+    let out = docksim(&["locate", "scenes/z-motion.json", image]);
     assert!(
         out.status.success(),
         "{}",
@@ -67,6 +67,58 @@ fn locate_prints_keypoints_and_pose() {
     }
 }
 
+/// `v` without its timings (they differ from run to run).
+fn untimed(mut v: serde_json::Value) -> serde_json::Value {
+    v.as_object_mut().expect("an object").remove("timing_ms");
+    v
+}
+
+#[test]
+fn locate_takes_the_scene_first_and_keeps_the_deprecated_scene_option() {
+    let (scene, frame) = ("scenes/z-motion.json", "scenes/frames/rest.png");
+    // `locate SCENE FRAME`, as every other command takes its scene first.
+    let new = docksim(&["locate", scene, frame]);
+    let err = String::from_utf8_lossy(&new.stderr);
+    assert!(new.status.success(), "{err}");
+    assert!(!err.contains("deprecated"), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&new.stdout).expect("JSON");
+    assert_eq!(v["scene"], scene);
+    assert_eq!(v["image"], frame);
+    // The old `locate FRAME --scene SCENE`, the option before or after the frame: the
+    // same result, and a warning on stderr.
+    for args in [
+        ["locate", frame, "--scene", scene],
+        ["locate", "--scene", scene, frame],
+    ] {
+        let old = docksim(&args);
+        let err = String::from_utf8_lossy(&old.stderr);
+        assert!(old.status.success(), "{args:?}: {err}");
+        assert!(
+            err.contains("deprecated") && err.contains("docksim locate SCENE FRAME"),
+            "{args:?}: {err}"
+        );
+        let w: serde_json::Value = serde_json::from_slice(&old.stdout).expect("JSON");
+        assert_eq!(untimed(w), untimed(v.clone()), "{args:?}");
+    }
+    // The scene twice, or a scene without a frame: usage errors naming what is wrong.
+    fails_with(
+        &["locate", scene, frame, "--scene", scene],
+        "cannot be used with '--scene <SCENE>'",
+    );
+    fails_with(&["locate", scene], "<FRAME>");
+    fails_with(&["locate", "--scene", scene], "<SCENE>");
+    fails_with(&["locate"], "<FRAME>");
+    // The help shows the new form only.
+    let help = docksim(&["locate", "--help"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    assert!(help.status.success());
+    assert!(
+        text.contains("docksim locate [OPTIONS] <SCENE> <FRAME>"),
+        "{text}"
+    );
+    assert!(!text.contains("--scene"), "{text}");
+}
+
 fn fails_with(args: &[&str], needle: &str) {
     let out = docksim(args);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -83,26 +135,20 @@ fn bad_images_exit_non_zero_with_a_clear_message() {
     let dir = tempfile::tempdir().expect("tmp");
     let scene = "scenes/z-motion.json";
     let path = |n: &str| dir.path().join(n).display().to_string();
-    fails_with(
-        &["locate", "no/such.png", "--scene", scene],
-        "cannot read the image",
-    );
+    fails_with(&["locate", scene, "no/such.png"], "cannot read the image");
     std::fs::write(path("empty.png"), b"").expect("write");
-    fails_with(&["locate", &path("empty.png"), "--scene", scene], "empty");
+    fails_with(&["locate", scene, &path("empty.png")], "empty");
     std::fs::write(path("text.png"), b"this is not an image").expect("write");
-    fails_with(
-        &["locate", &path("text.png"), "--scene", scene],
-        "not a PNG or JPEG",
-    );
+    fails_with(&["locate", scene, &path("text.png")], "not a PNG or JPEG");
     image::RgbaImage::new(1, 1)
         .save(path("one.png"))
         .expect("write");
-    fails_with(&["locate", &path("one.png"), "--scene", scene], "1×1");
+    fails_with(&["locate", scene, &path("one.png")], "1×1");
     for (name, v) in [("black.png", 0u8), ("white.png", 255u8)] {
         image::GrayImage::from_pixel(1280, 1024, image::Luma([v]))
             .save(path(name))
             .expect("write");
-        fails_with(&["locate", &path(name), "--scene", scene], "not found");
+        fails_with(&["locate", scene, &path(name)], "not found");
     }
     let mut s = 12345u64;
     let noise = image::GrayImage::from_fn(1280, 1024, |_, _| {
@@ -112,10 +158,7 @@ fn bad_images_exit_non_zero_with_a_clear_message() {
         image::Luma([s as u8])
     });
     noise.save(path("noise.png")).expect("write");
-    fails_with(
-        &["locate", &path("noise.png"), "--scene", scene],
-        "not found",
-    );
+    fails_with(&["locate", scene, &path("noise.png")], "not found");
 }
 
 #[test]
@@ -129,17 +172,9 @@ fn bad_scenes_name_the_field() {
     )
     .expect("write");
     let bad = bad.display().to_string();
+    fails_with(&["locate", &bad, "scenes/frames/rest.png"], "camera.fx_px");
     fails_with(
-        &["locate", "scenes/frames/rest.png", "--scene", &bad],
-        "camera.fx_px",
-    );
-    fails_with(
-        &[
-            "locate",
-            "scenes/frames/rest.png",
-            "--scene",
-            "no/scene.json",
-        ],
+        &["locate", "no/scene.json", "scenes/frames/rest.png"],
         "cannot read the scene",
     );
 }
@@ -276,6 +311,15 @@ fn step_response_reproduces_the_papers_figures_and_plots() {
     // Paper II-B: 9.6 % and 0.014 s, each within ±20 %.
     assert!((overshoot - 9.6).abs() <= 0.2 * 9.6, "{overshoot}");
     assert!((settling - 0.014).abs() <= 0.2 * 0.014, "{settling}");
+    // The verdict (the library's `StepVerdict`) as the JSON has always written it.
+    assert_eq!(
+        v["paper"],
+        serde_json::json!({"overshoot_pct": 9.6, "settling_s": 0.014, "tolerance": "±20 %"})
+    );
+    assert_eq!(
+        v["within_tolerance"],
+        serde_json::json!({"overshoot": true, "settling": true})
+    );
     let img = image::open(&plot).expect("a PNG plot");
     assert!(img.width() > 100);
     fails_with(
@@ -288,6 +332,29 @@ fn step_response_reproduces_the_papers_figures_and_plots() {
             &plot,
         ],
         "--step-mm",
+    );
+    // Under-damped motors: both figures outside the tolerance, said in JSON and in text.
+    let soft = edited(
+        dir.path(),
+        "soft.json",
+        |v| {
+            v["physics"]["motor_gains"] =
+                serde_json::json!({"stiffness_n_per_m": 171400.0, "damping_n_s_per_m": 100.0})
+        },
+    );
+    let out = docksim(&["step-response", &soft, "--json", "--out", &plot]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(
+        v["within_tolerance"],
+        serde_json::json!({"overshoot": false, "settling": false})
+    );
+    let out = docksim(&["step-response", &soft, "--out", &plot]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        text.matches("(OUTSIDE ±20 % of the paper)").count(),
+        2,
+        "{text}"
     );
     let slow = edited(dir.path(), "slow.json", |v| {
         v["physics"]["dt_s"] = 0.002.into()
@@ -750,11 +817,11 @@ fn reads_are_bounded_devices_refused_images_checked_before_decoding() {
         "/dev/zero: is a character device, not a regular file: refusing to read it as the scene file",
     );
     fails_with(
-        &["locate", "/dev/zero", "--scene", SCENE],
+        &["locate", SCENE, "/dev/zero"],
         "/dev/zero: is a character device, not a regular file: refusing to read it as the image",
     );
     fails_with(
-        &["locate", "scenes/frames/rest.png", "--scene", "/dev/zero"],
+        &["locate", "/dev/zero", "scenes/frames/rest.png"],
         "is a character device",
     );
     let dir = tempfile::tempdir().expect("tmp");
@@ -800,7 +867,7 @@ fn reads_are_bounded_devices_refused_images_checked_before_decoding() {
     let t0 = std::time::Instant::now();
     let out = Command::new("sh")
         .arg("-c")
-        .arg("ulimit -v 1048576 && exec \"$0\" locate \"$1\" --scene scenes/z-motion.json")
+        .arg("ulimit -v 1048576 && exec \"$0\" locate scenes/z-motion.json \"$1\"")
         .arg(env!("CARGO_BIN_EXE_docksim"))
         .arg(&huge)
         .current_dir(root())

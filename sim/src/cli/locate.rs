@@ -1,4 +1,6 @@
-//! `docksim locate`: the landing gear's keypoints and pose in one camera frame, as JSON.
+//! `docksim locate SCENE FRAME`: the landing gear's keypoints and pose in one camera
+//! frame, as JSON. The scene comes first, as in every other command; the old form
+//! `locate FRAME --scene SCENE` still works (a hidden, deprecated option).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -12,19 +14,49 @@ use sim::Scene;
 /// The arguments of `docksim locate`.
 #[derive(clap::Args, Debug)]
 pub struct LocateArgs {
-    /// The frame (PNG or JPEG) of the scene's camera.
-    pub image: PathBuf,
     /// The scene file holding the camera and gear geometry.
-    #[arg(long)]
+    // With the deprecated `--scene`, the one positional argument is the frame.
+    #[arg(value_name = "SCENE")]
     pub scene: PathBuf,
+    /// The frame (PNG or JPEG) of the scene's camera.
+    #[arg(value_name = "FRAME", required = true, conflicts_with = "scene_option")]
+    pub image: Option<PathBuf>,
+    /// Deprecated: the scene file as an option (`locate FRAME --scene SCENE`); give it
+    /// first instead (`locate SCENE FRAME`).
+    #[arg(long = "scene", id = "scene_option", value_name = "SCENE", hide = true)]
+    pub scene_option: Option<PathBuf>,
     /// Pretty-print the JSON.
     #[arg(long)]
     pub pretty: bool,
 }
 
+impl LocateArgs {
+    /// The scene and the frame, from `SCENE FRAME` or from the deprecated
+    /// `FRAME --scene SCENE`.
+    pub fn paths(&self) -> Result<(PathBuf, PathBuf)> {
+        match (&self.scene_option, &self.image) {
+            (None, Some(image)) => Ok((self.scene.clone(), image.clone())),
+            // `locate FRAME --scene SCENE`: the one positional argument is the frame.
+            (Some(scene), None) => Ok((scene.clone(), self.scene.clone())),
+            // clap refuses both of these itself (`FRAME` conflicts with `--scene` and is
+            // required without it); said again here so that `paths` never guesses.
+            (Some(_), Some(_)) => bail!(
+                "locate: the scene is given twice, positionally and with the deprecated --scene: use `docksim locate SCENE FRAME`"
+            ),
+            (None, None) => bail!("locate: no frame: use `docksim locate SCENE FRAME`"),
+        }
+    }
+}
+
 /// Locates the gear in the frame and prints the JSON.
 pub fn run(args: LocateArgs) -> Result<()> {
-    locate(&args.scene, &args.image, args.pretty)
+    let (scene_path, image_path) = args.paths()?;
+    if args.scene_option.is_some() {
+        eprintln!(
+            "docksim: warning: `locate FRAME --scene SCENE` is deprecated: use `docksim locate SCENE FRAME`"
+        );
+    }
+    locate(&scene_path, &image_path, args.pretty)
 }
 
 fn locate(scene_path: &Path, image_path: &Path, pretty: bool) -> Result<()> {
