@@ -149,7 +149,7 @@ impl Stats {
                 .fold(0.0, f64::max);
             best = best.min(err);
             let bad = (0..3).any(|i| {
-                let q = s.rotation * p.model[i] + s.translation;
+                let q = s.cam_from_model.point(p.model[i]);
                 let angle = q.cross(p.bearings[i]).length().atan2(q.dot(p.bearings[i]));
                 let j = (i + 1) % 3;
                 let lm = (p.model[i] - p.model[j]).length();

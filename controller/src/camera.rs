@@ -206,14 +206,20 @@ impl Camera {
 
     /// Rotation taking camera-frame vectors to the navigation frame O1 (columns: the
     /// camera's x, y, z axes expressed in O1).
-    pub fn cam_to_nav(&self) -> DMat3 {
+    pub fn nav_from_cam(&self) -> DMat3 {
         let (s, c) = self.elevation_deg.to_radians().sin_cos();
         DMat3::from_cols(DVec3::Y, DVec3::new(s, 0.0, c), DVec3::new(c, 0.0, -s))
     }
 
     /// Rotation taking navigation-frame vectors to the camera frame.
-    pub fn nav_to_cam(&self) -> DMat3 {
-        self.cam_to_nav().transpose()
+    pub fn cam_from_nav(&self) -> DMat3 {
+        self.nav_from_cam().transpose()
+    }
+
+    /// The camera's mount as a map: O1 points to camera-frame points (the optical centre
+    /// is O1's origin, so a rotation alone).
+    pub fn cam_from_nav_transform(&self) -> crate::frames::CamFromNav {
+        crate::frames::CamFromNav::new(self.cam_from_nav(), DVec3::ZERO)
     }
 
     /// Pixel (distorted, as in the image) to a unit ray in the camera frame.
@@ -234,7 +240,7 @@ impl Camera {
 
     /// Pixel to a unit ray in the navigation frame O1.
     pub fn pixel_to_nav_ray(&self, px: DVec2) -> Result<DVec3> {
-        Ok(self.cam_to_nav() * self.pixel_to_cam_ray(px)?)
+        Ok(self.nav_from_cam() * self.pixel_to_cam_ray(px)?)
     }
 
     /// Camera-frame point to pixel (with distortion). Fails for points at or behind the
@@ -255,7 +261,7 @@ impl Camera {
 
     /// Navigation-frame point (mm) to pixel.
     pub fn project_nav(&self, p: DVec3) -> Result<DVec2> {
-        self.project_cam(self.nav_to_cam() * p)
+        self.project_cam(self.cam_from_nav() * p)
     }
 
     /// True when a pixel position lies inside the image.
@@ -272,7 +278,7 @@ mod tests {
     #[test]
     fn mount_axes_are_right_handed_and_follow_lambda() {
         let cam = Camera::default();
-        let r = cam.cam_to_nav();
+        let r = cam.nav_from_cam();
         assert!((r.determinant() - 1.0).abs() < 1e-12);
         // The optical axis is pitched up (toward -Z1) by λ.
         let z = r * DVec3::Z;
@@ -292,7 +298,7 @@ mod tests {
     #[test]
     fn principal_ray_hits_principal_point() {
         let cam = Camera::default();
-        let axis = cam.cam_to_nav() * DVec3::Z;
+        let axis = cam.nav_from_cam() * DVec3::Z;
         let px = cam.project_nav(axis * 500.0).unwrap();
         assert!((px - DVec2::new(640.0, 512.0)).length() < 1e-9);
     }

@@ -16,6 +16,7 @@ use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result, check_positive};
+use crate::frames::{NavFromGear, rotation_zyx_deg};
 
 /// Landing-gear geometry, the scene file's `gear` section (mm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,16 +164,25 @@ pub struct GearPose {
 }
 
 impl GearPose {
-    /// The rotation gear → navigation frame: Rz(ψ2)·Ry(θ2)·Rx(φ2).
-    pub fn gear_to_nav(&self) -> DMat3 {
-        DMat3::from_rotation_z(self.yaw_deg.to_radians())
-            * DMat3::from_rotation_y(self.pitch_deg.to_radians())
-            * DMat3::from_rotation_x(self.roll_deg.to_radians())
+    /// The rotation of [`Self::transform`], gear axes into O1: Rz(ψ2)·Ry(θ2)·Rx(φ2).
+    pub fn nav_from_gear(&self) -> DMat3 {
+        rotation_zyx_deg(self.roll_deg, self.pitch_deg, self.yaw_deg)
+    }
+
+    /// The pose as a map, O2 in O1: gear-frame points to navigation-frame points.
+    pub fn transform(&self) -> NavFromGear {
+        NavFromGear::new(self.nav_from_gear(), self.position_mm)
+    }
+
+    /// x, y, z (mm), roll, pitch, yaw (degrees), in that order (tables and CSV columns).
+    pub fn components(&self) -> [f64; 6] {
+        let p = self.position_mm;
+        [p.x, p.y, p.z, self.roll_deg, self.pitch_deg, self.yaw_deg]
     }
 
     /// A gear-frame point (mm) in the navigation frame.
     pub fn to_nav(&self, p_gear: DVec3) -> DVec3 {
-        self.gear_to_nav() * p_gear + self.position_mm
+        self.nav_from_gear() * p_gear + self.position_mm
     }
 
     /// True when every field is finite.
@@ -249,18 +259,18 @@ mod tests {
             yaw_deg: 90.0,
             ..GearPose::default()
         };
-        assert!((p.gear_to_nav() * DVec3::X - DVec3::Y).length() < 1e-12);
+        assert!((p.nav_from_gear() * DVec3::X - DVec3::Y).length() < 1e-12);
         let p = GearPose {
             pitch_deg: 90.0,
             ..GearPose::default()
         };
         // Positive pitch turns x2 toward −Z1 (up): A (at −x2) goes down, z_A > z_D.
-        assert!((p.gear_to_nav() * DVec3::X + DVec3::Z).length() < 1e-12);
+        assert!((p.nav_from_gear() * DVec3::X + DVec3::Z).length() < 1e-12);
         let p = GearPose {
             roll_deg: 90.0,
             ..GearPose::default()
         };
         // Positive roll turns y2 (toward B) down (+Z1).
-        assert!((p.gear_to_nav() * DVec3::Y - DVec3::Z).length() < 1e-12);
+        assert!((p.nav_from_gear() * DVec3::Y - DVec3::Z).length() < 1e-12);
     }
 }

@@ -11,6 +11,7 @@
 pub mod camera;
 pub mod docking;
 pub mod error;
+pub mod frames;
 pub mod gear;
 pub mod guidance;
 pub mod pose;

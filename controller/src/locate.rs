@@ -83,7 +83,9 @@ fn sweep_hypotheses(
         .iter()
         .map(|b| {
             let depth = focal * diameter / b.size_px.x.max(1.0);
-            camera.cam_to_nav() * camera.pixel_to_cam_ray(b.centroid_px).unwrap_or(DVec3::Z) * depth
+            camera.nav_from_cam()
+                * camera.pixel_to_cam_ray(b.centroid_px).unwrap_or(DVec3::Z)
+                * depth
         })
         .collect();
     let centres = gear.tire_centres();

@@ -37,7 +37,7 @@ impl SyntheticFrame {
         let (w, h) = (camera.width_px, camera.height_px);
         let bg = self.background;
         let mut img = RgbaImage::from_pixel(w, h, Rgba([bg, bg, bg, 255]));
-        let rot = pose.gear_to_nav();
+        let rot = pose.nav_from_gear();
         let n = self.supersample.max(1);
         let mut coverage = vec![0.0f64; (w * h) as usize];
         for centre in gear.tire_centres() {

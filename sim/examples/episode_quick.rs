@@ -57,18 +57,17 @@ fn main() {
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(10);
             for s in r.samples.iter().step_by(step) {
-                let d: Vec<String> = (0..6)
-                    .map(|k| format!("{:6.2}", s.chaser_true[k] - s.target_true[k]))
-                    .collect();
+                let (c, t) = (s.chaser_true.components(), s.target_true.components());
+                let d: Vec<String> = (0..6).map(|k| format!("{:6.2}", c[k] - t[k])).collect();
                 println!(
                     "{:6.2} ph {} tz {:8.2} cz {:8.2} cmd {:8.2} x {:7.2} pitch {:5.2} chaser-target {}",
                     s.t_s,
                     s.phase,
-                    s.target_true[2],
-                    s.chaser_true[2],
-                    s.chaser_commanded[2],
-                    s.chaser_commanded[0],
-                    s.chaser_commanded[4],
+                    s.target_true.position_mm.z,
+                    s.chaser_true.position_mm.z,
+                    s.chaser_commanded.position_mm.z,
+                    s.chaser_commanded.position_mm.x,
+                    s.chaser_commanded.pitch_deg,
                     d.join(" ")
                 );
             }

@@ -204,9 +204,8 @@ fn locate_cli_names_the_file_on_hostile_frames() {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_docksim"))
             .args([
                 "locate",
-                &path.display().to_string(),
-                "--scene",
                 "scenes/z-motion.json",
+                &path.display().to_string(),
             ])
             .current_dir(root())
             .output()

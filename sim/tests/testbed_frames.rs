@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use controller::Locator;
 use controller::camera::Distortion;
+use controller::frames::NavFromGripper;
 use controller::gear::GearPose;
 use controller::vision::Frame;
 use glam::{DMat3, DVec3};
@@ -38,8 +39,11 @@ fn source(s: &Scene) -> FrameSource {
 }
 
 fn placed(s: &Scene, gear: &GearPose, chaser: Option<DVec3>) -> Testbed {
-    s.testbed_posed(Some(gear), chaser.map(|o| (o, DMat3::IDENTITY)))
-        .unwrap_or_else(|e| panic!("{gear:?}: {e}"))
+    s.testbed_posed(
+        Some(gear),
+        chaser.map(|o| NavFromGripper::new(DMat3::IDENTITY, o)),
+    )
+    .unwrap_or_else(|e| panic!("{gear:?}: {e}"))
 }
 
 /// Random poses within the scene's motion excursion about its rest pose.
@@ -347,7 +351,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
             .iter()
             .map(f)
             .collect();
-        let n2c = s.camera.nav_to_cam();
+        let n2c = s.camera.cam_from_nav();
         let t_expect = n2c * pose.position_mm;
         assert!((DVec3::new(tv[0], tv[1], tv[2]) - t_expect).length() < 1e-6);
         let kps: Vec<f64> = ann["keypoints"]

@@ -31,10 +31,7 @@ fn run(s: &Scene, prediction: Option<bool>) -> EpisodeRecord {
     );
     // Nothing the controller commanded is ever NaN.
     for smp in &rec.samples {
-        assert!(
-            smp.chaser_commanded.iter().all(|v| v.is_finite()),
-            "{smp:?}"
-        );
+        assert!(smp.chaser_commanded.is_finite(), "{smp:?}");
     }
     rec
 }

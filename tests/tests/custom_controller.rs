@@ -95,7 +95,12 @@ fn a_users_controller_flies_the_testbed_through_the_trait() {
     // The chaser held its start: the commanded O3 moved no more than its encoders' sag.
     let first = rec.samples.first().expect("samples").chaser_commanded;
     for smp in &rec.samples {
-        for (a, b) in smp.chaser_commanded.iter().zip(first) {
+        for (a, b) in smp
+            .chaser_commanded
+            .components()
+            .iter()
+            .zip(first.components())
+        {
             assert!((a - b).abs() < 0.05, "{a} {b}");
         }
     }

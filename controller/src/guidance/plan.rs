@@ -212,7 +212,7 @@ impl std::fmt::Display for Phase {
 
 /// Pose of the chaser's gripper frame O3 in O1, in [`GearPose`]'s convention: position
 /// mm, angles degrees, rotation chaser → O1 = Rz(yaw)·Ry(pitch)·Rx(roll).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct ChaserPose {
     /// O3 in O1, mm.
     pub position_mm: DVec3,
@@ -225,16 +225,26 @@ pub struct ChaserPose {
 }
 
 impl ChaserPose {
-    /// The rotation chaser frame → O1: Rz(yaw)·Ry(pitch)·Rx(roll).
-    pub fn chaser_to_nav(&self) -> DMat3 {
-        DMat3::from_rotation_z(self.yaw_deg.to_radians())
-            * DMat3::from_rotation_y(self.pitch_deg.to_radians())
-            * DMat3::from_rotation_x(self.roll_deg.to_radians())
+    /// The rotation of [`Self::transform`], gripper axes into O1: Rz(yaw)·Ry(pitch)·Rx(roll)
+    /// ([`crate::frames::rotation_zyx_deg`], as [`crate::gear::GearPose`]'s).
+    pub fn nav_from_gripper(&self) -> DMat3 {
+        crate::frames::rotation_zyx_deg(self.roll_deg, self.pitch_deg, self.yaw_deg)
+    }
+
+    /// The pose as a map, O3 in O1: gripper-frame points to navigation-frame points.
+    pub fn transform(&self) -> crate::frames::NavFromGripper {
+        crate::frames::NavFromGripper::new(self.nav_from_gripper(), self.position_mm)
+    }
+
+    /// x, y, z (mm), roll, pitch, yaw (degrees), in that order (tables and CSV columns).
+    pub fn components(&self) -> [f64; 6] {
+        let p = self.position_mm;
+        [p.x, p.y, p.z, self.roll_deg, self.pitch_deg, self.yaw_deg]
     }
 
     /// A chaser-frame point (mm) in O1.
     pub fn to_nav(&self, p_chaser: DVec3) -> DVec3 {
-        self.chaser_to_nav() * p_chaser + self.position_mm
+        self.nav_from_gripper() * p_chaser + self.position_mm
     }
 
     /// True when every field is finite.
@@ -793,7 +803,7 @@ mod tests {
         let d = p.pose(Phase::Docked);
         assert_eq!((d.roll_deg, d.pitch_deg, d.yaw_deg), (3.0, -2.0, 5.0));
         // O3 on the gear's z2 axis, H_T from O2.
-        let rel = t.gear_to_nav().transpose() * (d.position_mm - t.position_mm);
+        let rel = t.nav_from_gear().transpose() * (d.position_mm - t.position_mm);
         assert!((rel - DVec3::new(0.0, 0.0, mech().h_t_mm)).length() < 1e-9);
     }
 

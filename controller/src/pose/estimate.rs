@@ -125,7 +125,7 @@ pub fn candidates(
     let model = gear.keypoints();
     let solutions = config.solver.solve(&bearings, &model)?;
     let (cos_ab, cos_ac) = (bearings[0].dot(bearings[1]), bearings[0].dot(bearings[2]));
-    let to_nav = camera.cam_to_nav();
+    let to_nav = camera.nav_from_cam();
     let mut candidates = Vec::with_capacity(solutions.len());
     for s in &solutions {
         let points_nav = s.points.map(|p| to_nav * p);

@@ -60,7 +60,7 @@ pub fn twin(pose: &GearPose) -> GearPose {
 /// The pose, or its [`twin`], with the camera (O1's origin) on the gear's +z2 side:
 /// below its plane, as the testbed is built and as the paper's labels assume.
 pub fn seen_from_below(pose: &GearPose) -> GearPose {
-    if (-pose.position_mm).dot(pose.gear_to_nav().z_axis) < 0.0 {
+    if (-pose.position_mm).dot(pose.nav_from_gear().z_axis) < 0.0 {
         twin(pose)
     } else {
         *pose
@@ -73,7 +73,7 @@ pub fn seen_from_below(pose: &GearPose) -> GearPose {
 pub fn view_elevation_deg(pose: &GearPose) -> f64 {
     let to_camera = (-pose.position_mm).normalize_or_zero();
     to_camera
-        .dot(pose.gear_to_nav().z_axis)
+        .dot(pose.nav_from_gear().z_axis)
         .clamp(-1.0, 1.0)
         .asin()
         .to_degrees()
@@ -273,9 +273,12 @@ fn pose_of(q: &Params) -> GearPose {
 }
 
 /// Camera-from-gear rotation and translation at `q`.
-fn cam_from_gear(nav_to_cam: &DMat3, q: &Params) -> (DMat3, DVec3) {
+fn cam_from_gear(cam_from_nav: &DMat3, q: &Params) -> (DMat3, DVec3) {
     let p = pose_of(q);
-    (*nav_to_cam * p.gear_to_nav(), *nav_to_cam * p.position_mm)
+    (
+        *cam_from_nav * p.nav_from_gear(),
+        *cam_from_nav * p.position_mm,
+    )
 }
 
 /// Scratch buffers of a fit, kept between frames.
@@ -346,13 +349,13 @@ fn outside_distance(poly: &[DVec2], p: DVec2) -> f64 {
 fn outline_samples(
     camera: &Camera,
     gear: &GearGeometry,
-    nav_to_cam: &DMat3,
+    cam_from_nav: &DMat3,
     q: &Params,
     spacing_px: f64,
     occluders: &[Occluder],
     s: &mut FitScratch,
 ) -> Result<()> {
-    let (rot, t) = cam_from_gear(nav_to_cam, q);
+    let (rot, t) = cam_from_gear(cam_from_nav, q);
     let half = 0.5 * gear.tire_width_mm;
     let r = gear.tire_radius_mm;
     let centres = gear.tire_centres();
@@ -576,7 +579,7 @@ const H: [f64; 6] = [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3];
 fn measure(
     frame: &Frame<'_>,
     camera: &Camera,
-    nav_to_cam: &DMat3,
+    cam_from_nav: &DMat3,
     q: &Params,
     (search, min_contrast): (f64, f64),
     s: &mut FitScratch,
@@ -585,7 +588,7 @@ fn measure(
     let perturbed: [(DMat3, DVec3); 6] = std::array::from_fn(|j| {
         let mut qj = *q;
         qj[j] += H[j];
-        cam_from_gear(nav_to_cam, &qj)
+        cam_from_gear(cam_from_nav, &qj)
     });
     rows.clear();
     for smp in &s.samples {
@@ -630,8 +633,16 @@ pub fn read_region(
         return Err(Error::NonFinite("the starting pose"));
     }
     let mut s = FitScratch::default();
-    let nav_to_cam = camera.nav_to_cam();
-    outline_samples(camera, gear, &nav_to_cam, &params(start), 5.0, &[], &mut s)?;
+    let cam_from_nav = camera.cam_from_nav();
+    outline_samples(
+        camera,
+        gear,
+        &cam_from_nav,
+        &params(start),
+        5.0,
+        &[],
+        &mut s,
+    )?;
     let margin = search_px.ceil().max(2.0) + 3.0 + slack_px.max(0.0);
     Ok(s.boxes
         .iter()
@@ -660,18 +671,26 @@ pub fn fit(
     if !start.is_finite() {
         return Err(Error::NonFinite("the starting pose"));
     }
-    let nav_to_cam = camera.nav_to_cam();
+    let cam_from_nav = camera.cam_from_nav();
     let mut q = params(start);
     let mut search = opts.search_px.max(2.0);
     s.strayed = false;
     let mut rows = Vec::new();
     let mut iterations = 0;
     for _ in 0..opts.max_iterations {
-        outline_samples(camera, gear, &nav_to_cam, &q, opts.spacing_px, occluders, s)?;
+        outline_samples(
+            camera,
+            gear,
+            &cam_from_nav,
+            &q,
+            opts.spacing_px,
+            occluders,
+            s,
+        )?;
         measure(
             frame,
             camera,
-            &nav_to_cam,
+            &cam_from_nav,
             &q,
             (search, opts.min_contrast),
             s,
@@ -727,11 +746,19 @@ pub fn fit(
         }
     }
     // The verdict at the final pose, on a short search.
-    outline_samples(camera, gear, &nav_to_cam, &q, opts.spacing_px, occluders, s)?;
+    outline_samples(
+        camera,
+        gear,
+        &cam_from_nav,
+        &q,
+        opts.spacing_px,
+        occluders,
+        s,
+    )?;
     measure(
         frame,
         camera,
-        &nav_to_cam,
+        &cam_from_nav,
         &q,
         (INLIER_PX.max(3.0), opts.min_contrast),
         s,

@@ -30,6 +30,8 @@ use std::sync::LazyLock;
 use arrayvec::ArrayVec;
 use glam::{DMat3, DVec3};
 
+use crate::frames::CamFromGear;
+
 /// Which P3P algorithm (chosen in the scene file as "grunert" or "lambda_twist").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -42,18 +44,17 @@ pub enum P3pMethod {
 }
 
 /// One candidate solution. `points` are A, B, C in the camera frame (mm), `depths` their distances
-/// along the unit bearings (`points[i] = depths[i] * bearings[i]`); `rotation`/`translation` map model
-/// (gear-frame) points into the camera frame: p_cam = rotation * p_model + translation.
+/// along the unit bearings (`points[i] = depths[i] * bearings[i]`); `cam_from_model` maps model
+/// (gear-frame) points into the camera frame: p_cam = R · p_model + t.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct P3pSolution {
     /// A, B, C in the camera frame (mm).
     pub points: [DVec3; 3],
     /// Distances from the camera centre to A, B, C (mm), all > 0.
     pub depths: [f64; 3],
-    /// Rotation from the gear (model) frame to the camera frame.
-    pub rotation: DMat3,
-    /// Gear-frame origin in the camera frame (mm).
-    pub translation: DVec3,
+    /// The model's pose seen from the camera: model (gear-frame) points to camera-frame
+    /// points (its translation is the model origin in the camera frame, mm).
+    pub cam_from_model: CamFromGear,
 }
 
 /// Zero to four candidates.
@@ -261,7 +262,7 @@ fn refine_depths(mut l: [f64; 3], c: [f64; 3], a: [f64; 3]) -> ([f64; 3], f64) {
 /// so that `cam[i] ≈ rotation * model[i] + translation` (mm). The rotation is always proper; the
 /// fit is exact (to rounding) when the side lengths agree. `None` when either triangle is
 /// degenerate (sine of its angle at A below 1e-12) or the result is not finite.
-pub fn align_triangle(model: &[DVec3; 3], cam: &[DVec3; 3]) -> Option<(DMat3, DVec3)> {
+pub fn align_triangle(model: &[DVec3; 3], cam: &[DVec3; 3]) -> Option<CamFromGear> {
     let fm = triangle_frame(model)?;
     let fc = triangle_frame(cam)?;
     let rotation = fc * fm.transpose();
@@ -269,7 +270,8 @@ pub fn align_triangle(model: &[DVec3; 3], cam: &[DVec3; 3]) -> Option<(DMat3, DV
     let cm = (model[0] + model[1] + model[2]) * third;
     let cc = (cam[0] + cam[1] + cam[2]) * third;
     let translation = cc - rotation * cm;
-    (rotation.is_finite() && translation.is_finite()).then_some((rotation, translation))
+    (rotation.is_finite() && translation.is_finite())
+        .then_some(CamFromGear::new(rotation, translation))
 }
 
 /// Orthonormal frame of a triangle: columns AB/|AB|, n × AB/|AB|, n with n the unit normal.
@@ -607,8 +609,7 @@ impl ModelFrame {
             let _ = out.try_push(P3pSolution {
                 points,
                 depths,
-                rotation,
-                translation,
+                cam_from_model: CamFromGear::new(rotation, translation),
             });
         }
     }
@@ -1068,14 +1069,13 @@ fn grunert_into(
             rays.y[1] * depths[1],
             rays.y[2] * depths[2],
         ];
-        if let Some((rotation, translation)) = align_triangle(model, &points)
+        if let Some(cam_from_model) = align_triangle(model, &points)
             && points.iter().all(|p| p.is_finite())
         {
             let _ = out.try_push(P3pSolution {
                 points,
                 depths,
-                rotation,
-                translation,
+                cam_from_model,
             });
         }
     }
@@ -1199,7 +1199,7 @@ mod tests {
             for i in 0..3 {
                 assert!(s.depths[i] > 0.0);
                 assert!((s.points[i] - p.bearings[i].normalize() * s.depths[i]).length() < 1e-9);
-                let q = s.rotation * p.model[i] + s.translation;
+                let q = s.cam_from_model.point(p.model[i]);
                 assert!(
                     (q - s.points[i]).length() < 1e-9,
                     "pose off by {:e}",
@@ -1212,7 +1212,7 @@ mod tests {
                 let lc = (s.points[i] - s.points[j]).length();
                 assert!(((lc - lm) / lm).abs() < 1e-9, "side {lc} vs {lm}");
             }
-            let r = s.rotation;
+            let r = s.cam_from_model.rotation;
             assert!(mat_max_abs(r.transpose() * r - DMat3::IDENTITY) < 1e-9);
             assert!((r.determinant() - 1.0).abs() < 1e-9);
         }
@@ -1286,8 +1286,8 @@ mod tests {
                     })
                     .unwrap();
                 assert!(max_point_error(&best.points, &points) < 1e-9);
-                assert!(mat_max_abs(best.rotation - r) < 1e-12);
-                assert!((best.translation - t).length() < 1e-9);
+                assert!(mat_max_abs(best.cam_from_model.rotation - r) < 1e-12);
+                assert!((best.cam_from_model.translation_mm - t).length() < 1e-9);
             }
         }
     }
@@ -1357,9 +1357,9 @@ mod tests {
             let r = random_rotation(&mut rng);
             let t = DVec3::new(rng.random_range(-1e3..1e3), 0.0, rng.random_range(0.0..1e3));
             let cam = model.map(|m| r * m + t);
-            let (ra, ta) = align_triangle(&model, &cam).unwrap();
-            assert!(mat_max_abs(ra - r) < 1e-12);
-            assert!((ta - t).length() < 1e-9);
+            let a = align_triangle(&model, &cam).unwrap();
+            assert!(mat_max_abs(a.rotation - r) < 1e-12);
+            assert!((a.translation_mm - t).length() < 1e-9);
         }
         assert!(align_triangle(&[DVec3::ZERO; 3], &GEAR).is_none());
     }
@@ -1419,7 +1419,7 @@ mod tests {
                         for s in &sols {
                             prop_assert!(s.points.iter().all(|p| p.is_finite()));
                             prop_assert!(s.depths.iter().all(|d| d.is_finite() && *d > 0.0));
-                            prop_assert!(s.rotation.is_finite() && s.translation.is_finite());
+                            prop_assert!(s.cam_from_model.is_finite());
                         }
                     }
                     Err(P3pError::DegenerateBearings | P3pError::DegenerateModel { .. }) => {}

@@ -27,7 +27,7 @@ pub fn silhouettes(
     gear: &GearGeometry,
     pose: &GearPose,
 ) -> Result<[(Vec<DVec2>, f64); 4]> {
-    let r = pose.gear_to_nav();
+    let r = pose.nav_from_gear();
     let (x2, y2, z2) = (r.x_axis, r.y_axis, r.z_axis);
     let half = 0.5 * gear.tire_width_mm;
     let centres = gear.tire_centres();

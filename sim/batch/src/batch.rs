@@ -108,7 +108,7 @@ pub struct RunDraw {
     /// The camera the controller believes.
     pub believed: Option<Camera>,
     /// The camera's true pose against the nominal mount: offset (mm), rotation.
-    pub mount_error: Option<(glam::DVec3, glam::DMat3)>,
+    pub mount_error: Option<controller::frames::NavFromMount>,
     /// Leg-encoder noise σ, mm.
     pub encoder_sigma_mm: f64,
 }
@@ -216,7 +216,10 @@ fn draw_once(scene: &Scene, seed: u64, attempt: u32) -> (Scene, RunDraw, Value) 
         let m = glam::DMat3::from_rotation_z(rot[2].to_radians())
             * glam::DMat3::from_rotation_y(rot[1].to_radians())
             * glam::DMat3::from_rotation_x(rot[0].to_radians());
-        out.mount_error = Some((glam::DVec3::from_array(off), m));
+        out.mount_error = Some(controller::frames::NavFromMount::new(
+            m,
+            glam::DVec3::from_array(off),
+        ));
         drawn.insert("mount_rotation_deg".into(), json!(rot));
         drawn.insert("mount_offset_mm".into(), json!(off));
     }
@@ -1370,10 +1373,12 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
             .filter_map(|x| f(x).map(|v| (x.t_s, v)))
             .collect()
     };
-    let target = pts(&recs[0], &|x| Some(x.target_true[2] + h_t));
-    let predicted = pts(&recs[0], &|x| x.target_predicted.map(|p| p[2] + h_t));
-    let on = pts(&recs[0], &|x| Some(x.chaser_true[2]));
-    let off = pts(&recs[1], &|x| Some(x.chaser_true[2]));
+    let target = pts(&recs[0], &|x| Some(x.target_true.position_mm.z + h_t));
+    let predicted = pts(&recs[0], &|x| {
+        x.target_predicted.map(|p| p.position_mm.z + h_t)
+    });
+    let on = pts(&recs[0], &|x| Some(x.chaser_true.position_mm.z));
+    let off = pts(&recs[1], &|x| Some(x.chaser_true.position_mm.z));
     let series = [
         crate::plot::Series {
             label: "gear Z + H_T (actual)",

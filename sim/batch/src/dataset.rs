@@ -48,6 +48,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use controller::camera::Camera;
+use controller::frames::NavFromGripper;
 use controller::gear::{GearGeometry, GearPose, TireId};
 use glam::{DMat3, DVec2, DVec3};
 use image::RgbaImage;
@@ -420,8 +421,8 @@ pub fn label_frame(
     solids: &[Solid],
     occluder: bool,
 ) -> FrameLabels {
-    let n2c = camera.nav_to_cam();
-    let r = n2c * pose.gear_to_nav();
+    let n2c = camera.cam_from_nav();
+    let r = n2c * pose.nav_from_gear();
     let t = n2c * pose.position_mm;
     let (w, h) = (camera.width_px, camera.height_px);
     let (px_visib, visib_extent) = count_tires(visible_ids, w);
@@ -843,7 +844,7 @@ fn distractor(rng: &mut ChaCha8Rng, scene: &Scene, gear: &GearPose) -> Option<Pr
     let tires: Vec<DVec3> = g
         .tire_centres()
         .iter()
-        .map(|c| gear.position_mm + gear.gear_to_nav() * *c)
+        .map(|c| gear.position_mm + gear.nav_from_gear() * *c)
         .collect();
     let far = 1.5 * gear.position_mm.length().max(300.0);
     let shape = if rng.random_range(0..2u8) == 0 {
@@ -890,7 +891,7 @@ fn distractor(rng: &mut ChaCha8Rng, scene: &Scene, gear: &GearPose) -> Option<Pr
             (v - cam.cy_px) / cam.fy_px,
             1.0,
         );
-        let centre = cam.cam_to_nav() * (ray.normalize() * d);
+        let centre = cam.nav_from_cam() * (ray.normalize() * d);
         let clear_of_tires = tires
             .iter()
             .all(|t| (*t - centre).length() > tire_bound + bound + 2.0);
@@ -919,7 +920,10 @@ pub fn frame_label_passes(
     let view = View::camera(&scene.camera);
     let d = draw_frame(scene, opts, k);
     source.set_props(d.props.clone());
-    let tb = scene.testbed_posed(Some(&d.gear), d.chaser_o3.map(|o| (o, DMat3::IDENTITY)))?;
+    let tb = scene.testbed_posed(
+        Some(&d.gear),
+        d.chaser_o3.map(|o| NavFromGripper::new(DMat3::IDENTITY, o)),
+    )?;
     Ok((
         source.label_pass(&tb, &view, true)?,
         source.label_pass(&tb, &view, false)?,
@@ -1490,8 +1494,10 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 }
                 let t0 = Instant::now();
                 let d = draw_frame(scene, opts, k);
-                let tb = scene
-                    .testbed_posed(Some(&d.gear), d.chaser_o3.map(|o| (o, DMat3::IDENTITY)))?;
+                let tb = scene.testbed_posed(
+                    Some(&d.gear),
+                    d.chaser_o3.map(|o| NavFromGripper::new(DMat3::IDENTITY, o)),
+                )?;
                 source.set_style(d.style);
                 source.set_props(d.props.clone());
                 let mut effects = base_effects;

@@ -2,7 +2,7 @@
 //! `frames.csv`, the paper's figures (Fig. 18 Z/X/pitch, Fig. 19 prediction error, Fig. 20
 //! six components, Fig. 21 triangles) and a contact sheet of the kept camera frames.
 //!
-//! Conventions: poses are [`Pose6`] in the navigation frame O1 (mm, degrees; Z1 points
+//! Conventions: poses are O2 and O3 in the navigation frame O1 (mm, degrees; Z1 points
 //! down). The Z plots keep the numbers as they are (Z1 down) and say so in the axis label;
 //! the Fig. 21 views draw Z1 (and Y1 in the top view) growing downwards so that up is up
 //! in the picture. "Predicted + H_T" is the predicted gear Z plus `h_t_mm`, where O3 sits
@@ -17,7 +17,7 @@ use controller::guidance::plan::ChaserPose;
 use glam::DVec3;
 use plotters::prelude::*;
 
-use crate::episode::record::{EpisodeRecord, Outcome, Pose6, Sample};
+use crate::episode::record::{EpisodeRecord, Outcome, Sample};
 use crate::output::write_atomic;
 use crate::plot::{Curve, Panel, Stroke, panels_png, render_png_on};
 
@@ -40,7 +40,7 @@ impl ReportError {
     }
 }
 
-/// Column suffixes of the six components of a [`Pose6`].
+/// Column suffixes of the six components of a pose ([`GearPose::components`]).
 const COMPONENTS: [&str; 6] = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"];
 
 /// Keypoint names in order.
@@ -149,7 +149,7 @@ fn trajectory_csv(samples: &[Sample]) -> String {
         }
     }
     out.push_str(",phase\n");
-    let cells = |out: &mut String, p: Option<&Pose6>| {
+    let cells = |out: &mut String, p: Option<[f64; 6]>| {
         for k in 0..6 {
             match p {
                 Some(p) => {
@@ -161,11 +161,11 @@ fn trajectory_csv(samples: &[Sample]) -> String {
     };
     for s in samples {
         let _ = write!(out, "{}", s.t_s);
-        cells(&mut out, Some(&s.target_true));
-        cells(&mut out, s.target_measured.as_ref());
-        cells(&mut out, s.target_predicted.as_ref());
-        cells(&mut out, Some(&s.chaser_true));
-        cells(&mut out, Some(&s.chaser_commanded));
+        cells(&mut out, Some(s.target_true.components()));
+        cells(&mut out, s.target_measured.map(|p| p.components()));
+        cells(&mut out, s.target_predicted.map(|p| p.components()));
+        cells(&mut out, Some(s.chaser_true.components()));
+        cells(&mut out, Some(s.chaser_commanded.components()));
         let _ = writeln!(out, ",{}", s.phase);
     }
     out
@@ -267,14 +267,14 @@ fn component_panel(rec: &EpisodeRecord, k: usize, h_t_mm: f64, tag: &str) -> Pan
     };
     let mut pred = Curve::new(
         pred_label,
-        series(s, |x| x.target_predicted.map(|p| p[k] + add)),
+        series(s, |x| x.target_predicted.map(|p| p.components()[k] + add)),
         PRED_C,
         Stroke::Dashed,
     );
     pred.width = 2;
     let mut meas = Curve::new(
         "target measured",
-        series(s, |x| x.target_measured.map(|p| p[k])),
+        series(s, |x| x.target_measured.map(|p| p.components()[k])),
         MEAS_C,
         Stroke::Solid,
     );
@@ -286,7 +286,7 @@ fn component_panel(rec: &EpisodeRecord, k: usize, h_t_mm: f64, tag: &str) -> Pan
         curves: vec![
             Curve::new(
                 "target true",
-                series(s, |x| Some(x.target_true[k])),
+                series(s, |x| Some(x.target_true.components()[k])),
                 TRUE_C,
                 Stroke::Solid,
             ),
@@ -294,7 +294,7 @@ fn component_panel(rec: &EpisodeRecord, k: usize, h_t_mm: f64, tag: &str) -> Pan
             pred,
             Curve::new(
                 "chaser O3 true",
-                series(s, |x| Some(x.chaser_true[k])),
+                series(s, |x| Some(x.chaser_true.components()[k])),
                 CHASER_C,
                 Stroke::Solid,
             ),
@@ -402,32 +402,15 @@ fn fig19(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
     )
 }
 
-/// A gear-like pose from a [`Pose6`].
-fn gear_pose(p: &Pose6) -> GearPose {
-    GearPose {
-        position_mm: DVec3::new(p[0], p[1], p[2]),
-        roll_deg: p[3],
-        pitch_deg: p[4],
-        yaw_deg: p[5],
-    }
-}
-
 /// The gear's keypoints A, B, C in O1 at the target pose `p`.
-fn gear_triangle(gear: &GearGeometry, p: &Pose6) -> [DVec3; 3] {
-    let pose = gear_pose(p);
-    gear.keypoints().map(|k| pose.to_nav(k))
+fn gear_triangle(gear: &GearGeometry, p: &GearPose) -> [DVec3; 3] {
+    gear.keypoints().map(|k| p.to_nav(k))
 }
 
 /// The chaser's cradle points in O1 at the O3 pose `p`: where the gear's keypoints sit
 /// when docked, `h_t_mm` above O3 (body −z, since O3 is `h_t_mm` below O2).
-fn chaser_triangle(gear: &GearGeometry, p: &Pose6, h_t_mm: f64) -> [DVec3; 3] {
-    let pose = ChaserPose {
-        position_mm: DVec3::new(p[0], p[1], p[2]),
-        roll_deg: p[3],
-        pitch_deg: p[4],
-        yaw_deg: p[5],
-    };
-    gear.keypoints().map(|k| pose.to_nav(k - DVec3::Z * h_t_mm))
+fn chaser_triangle(gear: &GearGeometry, p: &ChaserPose, h_t_mm: f64) -> [DVec3; 3] {
+    gear.keypoints().map(|k| p.to_nav(k - DVec3::Z * h_t_mm))
 }
 
 /// A closed polyline A, B, C, A projected with `proj`.
@@ -495,23 +478,23 @@ fn fig21(rec: &EpisodeRecord, gear: &GearGeometry, h_t_mm: f64) -> Result<Vec<u8
             curves.push(g);
             curves.push(c);
         }
-        let path = |f: fn(&Sample) -> &Pose6| -> Vec<(f64, f64)> {
+        let path = |f: fn(&Sample) -> DVec3| -> Vec<(f64, f64)> {
             s.iter()
                 .map(|x| {
                     let p = f(x);
-                    (p[0], p[axis])
+                    (p.x, p[axis])
                 })
                 .collect()
         };
         curves.push(Curve::new(
             "O2 path",
-            path(|x| &x.target_true),
+            path(|x| x.target_true.position_mm),
             TRUE_C,
             Stroke::Solid,
         ));
         curves.push(Curve::new(
             "O3 path",
-            path(|x| &x.chaser_true),
+            path(|x| x.chaser_true.position_mm),
             CHASER_C,
             Stroke::Solid,
         ));
@@ -672,11 +655,23 @@ mod tests {
                     2.0 * chase,
                     0.0,
                 ];
+                let gear = |c: [f64; 6]| GearPose {
+                    position_mm: DVec3::new(c[0], c[1], c[2]),
+                    roll_deg: c[3],
+                    pitch_deg: c[4],
+                    yaw_deg: c[5],
+                };
+                let chaser = ChaserPose {
+                    position_mm: DVec3::new(chaser[0], chaser[1], chaser[2]),
+                    roll_deg: chaser[3],
+                    pitch_deg: chaser[4],
+                    yaw_deg: chaser[5],
+                };
                 Sample {
                     t_s: t,
-                    target_true: target,
-                    target_measured: meas,
-                    target_predicted: pred,
+                    target_true: gear(target),
+                    target_measured: meas.map(gear),
+                    target_predicted: pred.map(gear),
                     chaser_true: chaser,
                     chaser_commanded: chaser,
                     phase: (1 + i / 80).min(4) as u8,
@@ -867,10 +862,18 @@ mod tests {
     #[test]
     fn chaser_triangle_meets_the_gear_when_docked() {
         let g = GearGeometry::default();
-        let target = [400.0, 10.0, -300.0, 2.0, -3.0, 5.0];
-        let pose = gear_pose(&target);
-        let o3 = pose.to_nav(DVec3::Z * 55.0);
-        let chaser = [o3.x, o3.y, o3.z, 2.0, -3.0, 5.0];
+        let target = GearPose {
+            position_mm: DVec3::new(400.0, 10.0, -300.0),
+            roll_deg: 2.0,
+            pitch_deg: -3.0,
+            yaw_deg: 5.0,
+        };
+        let chaser = ChaserPose {
+            position_mm: target.to_nav(DVec3::Z * 55.0),
+            roll_deg: 2.0,
+            pitch_deg: -3.0,
+            yaw_deg: 5.0,
+        };
         for (a, b) in gear_triangle(&g, &target)
             .iter()
             .zip(chaser_triangle(&g, &chaser, 55.0))

@@ -86,20 +86,21 @@ impl FrameSource {
         &self.style
     }
 
-    /// Puts the camera (a camera view) off its nominal mount: moved by `offset` (mm, in
-    /// O1) and turned by `rotation` (the displaced mount's axes in O1), the extrinsic
-    /// error the controller does not know of. `None`: the nominal mount.
-    pub fn set_mount_error(&mut self, error: Option<(glam::DVec3, glam::DMat3)>) {
+    /// Puts the camera (a camera view) on its true mount `error`, off the nominal one
+    /// (O1): moved by its translation (mm, in O1) and turned by its rotation (the
+    /// displaced mount's axes in O1), the extrinsic error the controller does not know
+    /// of. `None`: the nominal mount.
+    pub fn set_mount_error(&mut self, error: Option<controller::frames::NavFromMount>) {
         if self.kind != ViewKind::Camera {
             return;
         }
         let nominal = View::camera(&self.camera);
         self.view = match error {
-            // p_cam = nav_to_cam · Rᵀ (p − offset).
-            Some((offset, r)) if offset.is_finite() && r.is_finite() => View {
-                nav_to_cam: nominal.nav_to_cam * r.transpose(),
-                eye_nav_mm: offset,
-                marker_cam_to_nav: r * nominal.marker_cam_to_nav,
+            // p_cam = cam_from_nav · Rᵀ (p − offset): cam_from_nav · mount_from_nav.
+            Some(m) if m.is_finite() => View {
+                cam_from_nav: nominal.cam_from_nav * m.rotation.transpose(),
+                eye_nav_mm: m.translation_mm,
+                nav_from_marker_cam: m.rotation * nominal.nav_from_marker_cam,
                 ..nominal
             },
             _ => nominal,

@@ -3,6 +3,7 @@
 //! error at each measurement (paper Fig. 19).
 
 use controller::gear::GearPose;
+use controller::guidance::ChaserPose;
 use serde::Serialize;
 
 use docksim_world::contacts::ContactEvent;
@@ -37,37 +38,21 @@ impl Outcome {
     }
 }
 
-/// A pose as six numbers for the JSON and CSV outputs: x, y, z (mm, O1), roll, pitch,
-/// yaw (degrees).
-pub type Pose6 = [f64; 6];
-
-/// The six numbers of a gear pose.
-pub fn pose6(p: &GearPose) -> Pose6 {
-    [
-        p.position_mm.x,
-        p.position_mm.y,
-        p.position_mm.z,
-        p.roll_deg,
-        p.pitch_deg,
-        p.yaw_deg,
-    ]
-}
-
 /// One row per command period.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Sample {
     /// Simulated time, s.
     pub t_s: f64,
-    /// The gear's true pose (ground truth, for the record only).
-    pub target_true: Pose6,
+    /// The gear's true pose, O2 in O1 (ground truth, for the record only).
+    pub target_true: GearPose,
     /// The latest pose the controller has received (measured by vision), if any.
-    pub target_measured: Option<Pose6>,
+    pub target_measured: Option<GearPose>,
     /// The controller's prediction of the gear at this time, if any.
-    pub target_predicted: Option<Pose6>,
-    /// The gripper's O3 true pose (ground truth; angles as the gear's).
-    pub chaser_true: Pose6,
-    /// The pose of O3 the controller commanded.
-    pub chaser_commanded: Pose6,
+    pub target_predicted: Option<GearPose>,
+    /// The gripper's true pose, O3 in O1 (ground truth; angles as the gear's).
+    pub chaser_true: ChaserPose,
+    /// The pose of O3 in O1 the controller commanded.
+    pub chaser_commanded: ChaserPose,
     /// The chase phase the controller is in (1-4; 0 waiting for its first poses).
     pub phase: u8,
 }

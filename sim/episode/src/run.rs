@@ -11,14 +11,14 @@ use std::time::Instant;
 
 use controller::Locator;
 use controller::docking::{ControllerStatus, DockingController, PaperController};
+use controller::frames::{NavFromGripper, NavFromMount};
 use controller::gear::GearPose;
 use controller::guidance::{ChaseParams, Chaser, ChaserPose};
 use controller::vision::Frame;
-use glam::{DMat3, DVec3, EulerRot};
+use glam::{DVec3, EulerRot};
 
 use super::record::{
-    EpisodeRecord, EpisodeSettings, FrameRecord, Metrics, Outcome, Pose6, PredictionCheck, Sample,
-    pose6,
+    EpisodeRecord, EpisodeSettings, FrameRecord, Metrics, Outcome, PredictionCheck, Sample,
 };
 use crate::frames::{FrameSource, ViewKind};
 use docksim_render::RenderError;
@@ -54,7 +54,7 @@ impl controller::guidance::OwnKinematics for ChaserKinematics {
         let p = docksim_world::mount::chaser_platform_pose(
             &self.cfg,
             pose.position_mm,
-            pose.chaser_to_nav(),
+            pose.nav_from_gripper(),
         );
         self.cfg.platform.reachable(&p).ok()?;
         Some(self.cfg.platform.leg_lengths(&p))
@@ -80,10 +80,9 @@ pub struct EpisodeOptions {
     /// The camera model the controller believes (a calibration error); the frames are
     /// always rendered with the scene's true camera. `None`: the scene's.
     pub controller_camera: Option<controller::camera::Camera>,
-    /// The camera's true pose against its nominal mount (offset mm, rotation of the mount's
-    /// axes, both in O1), which the controller does not know: an extrinsic calibration
-    /// error. The frames are rendered from the displaced camera; `None`: none.
-    pub mount_error: Option<(DVec3, DMat3)>,
+    /// The camera's true mount in O1 (offset mm and the mount's axes, both in O1), which
+    /// the controller does not know: an extrinsic calibration error. The frames are rendered from the displaced camera; `None`: none.
+    pub mount_error: Option<NavFromMount>,
     /// Leg-encoder noise σ, mm, on each reading of each leg (0: none).
     pub encoder_sigma_mm: f64,
     /// Develop every frame whole (the camera effects over every pixel), never only the
@@ -118,11 +117,11 @@ pub fn run_episode(scene: &Scene, opts: &EpisodeOptions) -> Result<EpisodeRecord
     run_episode_with(scene, opts, &mut source)
 }
 
-/// O3 and a rotation (gripper → O1) as a [`ChaserPose`] (Rz·Ry·Rx angles).
-fn chaser_pose_of(o3: DVec3, r: DMat3) -> ChaserPose {
-    let (yaw, pitch, roll) = glam::DQuat::from_mat3(&r).to_euler(EulerRot::ZYX);
+/// The gripper's pose as a [`ChaserPose`] (Rz·Ry·Rx angles).
+fn chaser_pose_of(g: &NavFromGripper) -> ChaserPose {
+    let (yaw, pitch, roll) = glam::DQuat::from_mat3(&g.rotation).to_euler(EulerRot::ZYX);
     ChaserPose {
-        position_mm: o3,
+        position_mm: g.translation_mm,
         roll_deg: roll.to_degrees(),
         pitch_deg: pitch.to_degrees(),
         yaw_deg: yaw.to_degrees(),
@@ -137,15 +136,6 @@ fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
         pitch_deg: l(a.pitch_deg, b.pitch_deg),
         yaw_deg: l(a.yaw_deg, b.yaw_deg),
     }
-}
-
-fn chaser_pose6(p: &ChaserPose) -> Pose6 {
-    pose6(&GearPose {
-        position_mm: p.position_mm,
-        roll_deg: p.roll_deg,
-        pitch_deg: p.pitch_deg,
-        yaw_deg: p.yaw_deg,
-    })
 }
 
 /// A frame's pose, waiting out the solve latency.
@@ -414,12 +404,12 @@ fn fly(
             } else {
                 tb.chaser_encoder_o3(&own_guess)
             }
-            .map(|(o3, r)| chaser_pose_of(o3, r));
+            .map(|g| chaser_pose_of(&g));
             if let Some(o) = &own {
                 own_guess = docksim_world::mount::chaser_platform_pose(
                     &chaser_cfg,
                     o.position_mm,
-                    o.chaser_to_nav(),
+                    o.nav_from_gripper(),
                 );
             }
             controller.on_encoders(t, own);
@@ -438,15 +428,15 @@ fn fly(
                     _ => None,
                 };
             }
-            let (o3, r) = tb.o3();
+            let gripper = tb.o3();
             samples.push(Sample {
                 t_s: t,
-                target_true: pose6(&tb.gear_pose()),
-                target_measured: last_measured.as_ref().map(pose6),
-                target_predicted: controller.predicted_target(t).as_ref().map(pose6),
-                chaser_true: chaser_pose6(&chaser_pose_of(o3, r)),
+                target_true: tb.gear_pose(),
+                target_measured: last_measured,
+                target_predicted: controller.predicted_target(t),
+                chaser_true: chaser_pose_of(&gripper),
                 // The set point due now (each command is the pose one period ahead).
-                chaser_commanded: chaser_pose6(&set_from),
+                chaser_commanded: set_from,
                 phase: cmd.phase,
             });
             if cmd.lock {
@@ -496,7 +486,7 @@ fn fly(
         let f = ((step - set_step) as f64 / command_every as f64).min(1.0);
         let sp = lerp_pose(&set_from, &set_to, f);
         let ff = if f < 1.0 { set_velocity } else { None };
-        match tb.command_chaser_moving(sp.position_mm, sp.chaser_to_nav(), ff) {
+        match tb.command_chaser_moving(sp.position_mm, sp.nav_from_gripper(), ff) {
             Ok(leg) if leg.is_clamped() => commands_clamped += 1,
             Ok(_) => {}
             Err(_) => command_rejections += 1,
@@ -589,14 +579,11 @@ fn metrics(
     time_to_dock: Option<f64>,
     period: f64,
 ) -> Metrics {
-    let accel = |f: &dyn Fn(&Sample) -> Pose6| -> f64 {
+    let accel = |f: &dyn Fn(&Sample) -> DVec3| -> f64 {
         samples
             .windows(3)
             .map(|w| {
-                let p: [DVec3; 3] = std::array::from_fn(|i| {
-                    let v = f(&w[i]);
-                    DVec3::new(v[0], v[1], v[2])
-                });
+                let p: [DVec3; 3] = std::array::from_fn(|i| f(&w[i]));
                 ((p[2] - 2.0 * p[1] + p[0]) / (period * period)).length()
             })
             .fold(0.0, f64::max)
@@ -608,16 +595,16 @@ fn metrics(
         docking_errors_mm: docking_errors,
         docking_error_mm: docking_errors.map(|e| e.iter().copied().fold(0.0, f64::max)),
         time_to_dock_s: time_to_dock,
-        peak_commanded_accel_mm_s2: accel(&|s: &Sample| s.chaser_commanded),
+        peak_commanded_accel_mm_s2: accel(&|s: &Sample| s.chaser_commanded.position_mm),
         peak_chase_z_accel_mm_s2: samples
             .windows(3)
             .filter(|w| w.iter().all(|s| (1..=3).contains(&s.phase)) && w[2].phase < 3)
             .map(|w| {
-                let z: [f64; 3] = std::array::from_fn(|i| w[i].chaser_commanded[2]);
+                let z: [f64; 3] = std::array::from_fn(|i| w[i].chaser_commanded.position_mm.z);
                 ((z[2] - 2.0 * z[1] + z[0]) / (period * period)).abs()
             })
             .fold(0.0, f64::max),
-        peak_accel_mm_s2: accel(&|s: &Sample| s.chaser_true),
+        peak_accel_mm_s2: accel(&|s: &Sample| s.chaser_true.position_mm),
         max_prediction_error_mm: max_abs(&|p: &PredictionCheck| p.predicted_z_mm - p.measured_z_mm),
         max_prediction_error_true_mm: max_abs(&|p: &PredictionCheck| {
             p.predicted_z_mm - p.true_z_mm

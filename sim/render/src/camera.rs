@@ -61,9 +61,9 @@ pub fn projection(camera: &Camera, near_mm: f64, far_mm: f64) -> DMat4 {
 
 /// The model → camera-frame transform of a body whose frame has rotation `rot_nav`
 /// (body → navigation frame O1) and origin `origin_nav` (mm, in O1):
-/// p_cam = nav_to_cam · (rot_nav · p_body + origin_nav).
+/// p_cam = cam_from_nav · (rot_nav · p_body + origin_nav).
 pub fn view_model(camera: &Camera, rot_nav: DMat3, origin_nav: DVec3) -> DMat4 {
-    let n2c = camera.nav_to_cam();
+    let n2c = camera.cam_from_nav();
     let r = n2c * rot_nav;
     let t = n2c * origin_nav;
     DMat4::from_cols(
@@ -77,7 +77,7 @@ pub fn view_model(camera: &Camera, rot_nav: DMat3, origin_nav: DVec3) -> DMat4 {
 /// The model → camera transform of one tire of the gear at `pose`: the tire's frame is
 /// the gear's (axle along y2) moved to the tire's centre `centre_gear` (mm, gear frame).
 pub fn tire_model(camera: &Camera, pose: &GearPose, centre_gear: DVec3) -> DMat4 {
-    view_model(camera, pose.gear_to_nav(), pose.to_nav(centre_gear))
+    view_model(camera, pose.nav_from_gear(), pose.to_nav(centre_gear))
 }
 
 /// A 4×4 f64 matrix as the column-major f32 array the shader takes.

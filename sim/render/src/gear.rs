@@ -96,7 +96,7 @@ impl Renderer {
         Ok(DrawList {
             instances,
             light: Light {
-                to_light_cam: camera.nav_to_cam() * to_light_nav,
+                to_light_cam: camera.cam_from_nav() * to_light_nav,
                 ambient: style.ambient,
                 diffuse: style.diffuse,
                 colour: [1.0; 3],

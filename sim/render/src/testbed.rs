@@ -20,7 +20,7 @@ use super::gear::TIRE_SEGMENTS;
 use super::mesh::MeshKey;
 use docksim_world::contacts::ColliderRole;
 use docksim_world::gear_parts::GearPart;
-use docksim_world::testbed::{Testbed, world_to_nav_mm};
+use docksim_world::testbed::{Testbed, nav_from_world_mm};
 
 /// Facets around a platform cylinder or rod (not measured by the vision).
 const PART_SEGMENTS: u32 = 32;
@@ -31,7 +31,7 @@ pub struct View {
     /// Intrinsics and image size (the mount, `elevation_deg`, is ignored: see below).
     pub intrinsics: Camera,
     /// Rotation O1 → view camera frame (OpenCV axes).
-    pub nav_to_cam: DMat3,
+    pub cam_from_nav: DMat3,
     /// The eye in O1, mm.
     pub eye_nav_mm: DVec3,
     /// Draw the ceiling plane (the camera view uses the background colour instead: the
@@ -40,7 +40,7 @@ pub struct View {
     /// Draw the floor plane and a marker for the navigation camera.
     pub floor: bool,
     /// The navigation camera's frame → O1, for its marker in the overview.
-    pub marker_cam_to_nav: DMat3,
+    pub nav_from_marker_cam: DMat3,
     /// A light direction (O1) replacing the style's: the overview lights the room from
     /// above, the camera view keeps the testbed's light from below.
     pub light_dir_nav: Option<DVec3>,
@@ -51,11 +51,11 @@ impl View {
     pub fn camera(camera: &Camera) -> Self {
         Self {
             intrinsics: *camera,
-            nav_to_cam: camera.nav_to_cam(),
+            cam_from_nav: camera.cam_from_nav(),
             eye_nav_mm: DVec3::ZERO,
             ceiling: false,
             floor: false,
-            marker_cam_to_nav: camera.cam_to_nav(),
+            nav_from_marker_cam: camera.nav_from_cam(),
             light_dir_nav: None,
         }
     }
@@ -70,7 +70,7 @@ impl View {
         let down = (DVec3::Z - forward * forward.dot(DVec3::Z)).normalize();
         let right = down.cross(forward);
         // Rows of nav→cam are the camera axes (x right, y down, z forward) in O1.
-        let nav_to_cam = DMat3::from_cols(right, down, forward).transpose();
+        let cam_from_nav = DMat3::from_cols(right, down, forward).transpose();
         let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
         let f = w * 1570.0 / 1500.0;
         let intrinsics = Camera {
@@ -83,11 +83,11 @@ impl View {
         };
         Self {
             intrinsics,
-            nav_to_cam,
+            cam_from_nav,
             eye_nav_mm: eye,
             ceiling: true,
             floor: true,
-            marker_cam_to_nav: camera.cam_to_nav(),
+            nav_from_marker_cam: camera.nav_from_cam(),
             light_dir_nav: Some(DVec3::new(0.5, 0.8, 1.0)),
         }
     }
@@ -95,8 +95,8 @@ impl View {
     /// Model → view camera frame for a body with rotation `rot_nav` (body → O1), origin
     /// `origin_nav` (O1, mm) and scale `scale` along its own axes.
     fn model(&self, rot_nav: DMat3, origin_nav: DVec3, scale: DVec3) -> DMat4 {
-        let r = self.nav_to_cam * rot_nav * DMat3::from_diagonal(scale);
-        let t = self.nav_to_cam * (origin_nav - self.eye_nav_mm);
+        let r = self.cam_from_nav * rot_nav * DMat3::from_diagonal(scale);
+        let t = self.cam_from_nav * (origin_nav - self.eye_nav_mm);
         DMat4::from_cols(
             r.x_axis.extend(0.0),
             r.y_axis.extend(0.0),
@@ -347,7 +347,7 @@ impl Renderer {
             let pose = collider.position();
             let (p, q) = rewind(collider.parent(), pose.translation, pose.rotation);
             let rot = DMat3::from_quat((w_inv * q.as_dquat()).normalize());
-            let origin = world_to_nav_mm(p.as_dvec3() * 1000.0);
+            let origin = nav_from_world_mm(p.as_dvec3() * 1000.0);
             let shape = collider.shape();
             let (mesh, scale) = if let Some(c) = shape.as_cylinder() {
                 let n = if matches!(info.role, ColliderRole::Tire(_)) {
@@ -411,7 +411,7 @@ impl Renderer {
             for (leg, (a, b)) in joints.into_iter().enumerate() {
                 let moved = |body, p: DVec3| {
                     let (p, _) = rewind(Some(body), (p / 1000.0).as_vec3(), Quat::IDENTITY);
-                    world_to_nav_mm(p.as_dvec3() * 1000.0)
+                    nav_from_world_mm(p.as_dvec3() * 1000.0)
                 };
                 let (a, b) = (moved(rig.cylinders()[leg], a), moved(rig.top(), b));
                 let d = b - a;
@@ -463,11 +463,11 @@ impl Renderer {
                 pattern: style.floor_pattern,
             });
             // The navigation camera: a small dark body at O1 looking along its axis.
-            let cam_to_nav = view.marker_cam_to_nav;
+            let nav_from_cam = view.nav_from_marker_cam;
             instances.push(Instance {
                 mesh_id: cube,
                 model: to_f32_cols(&view.model(
-                    cam_to_nav,
+                    nav_from_cam,
                     DVec3::ZERO,
                     DVec3::new(40.0, 40.0, 60.0),
                 )),
@@ -495,7 +495,7 @@ impl Renderer {
         Ok(DrawList {
             instances,
             light: Light {
-                to_light_cam: view.nav_to_cam * to_light_nav,
+                to_light_cam: view.cam_from_nav * to_light_nav,
                 ambient,
                 diffuse,
                 colour: if ids { [1.0; 3] } else { style.light_colour },

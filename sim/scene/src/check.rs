@@ -131,7 +131,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         prev = Some(l);
         // Docking there: O3 H_T below O2, the gripper turned as the gear.
         let o3 = g.position_mm + DVec3::new(0.0, 0.0, h_t);
-        let pc = chaser_platform_pose(chaser, o3, g.gear_to_nav());
+        let pc = chaser_platform_pose(chaser, o3, g.nav_from_gear());
         chaser.platform.reachable(&pc).map_err(|e| {
             fail(
                 format!("chaser docking at t = {t:.3} s"),
@@ -184,7 +184,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         })?;
     for phase in Phase::ALL {
         let p = plan.pose(phase);
-        let pc = chaser_platform_pose(chaser, p.position_mm, p.chaser_to_nav());
+        let pc = chaser_platform_pose(chaser, p.position_mm, p.nav_from_gripper());
         chaser.platform.reachable(&pc).map_err(|e| {
             fail(
                 "chaser.platform",

@@ -12,7 +12,6 @@ use controller::camera::Camera;
 use controller::gear::{GearGeometry, GearPose};
 use controller::pose::PoseConfig;
 use controller::vision::VisionConfig;
-use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 pub use crate::issue::{SceneIssue, num, printable};
@@ -276,7 +275,7 @@ impl Scene {
     pub fn testbed_posed(
         &self,
         gear: Option<&GearPose>,
-        chaser: Option<(DVec3, glam::DMat3)>,
+        chaser: Option<controller::frames::NavFromGripper>,
     ) -> Result<docksim_world::testbed::Testbed, docksim_world::testbed::TestbedError> {
         docksim_world::testbed::Testbed::new_posed(&self.world()?, gear, chaser)
     }

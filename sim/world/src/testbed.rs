@@ -10,7 +10,7 @@
 //!   This module's API speaks O1 and mm ([`GearPose`], O3 positions, `DVec3`/`DMat3`).
 //! - **World**: Rapier's frame, metres, **z up**, gravity −9.81 m/s² along −z. One fixed
 //!   isometry joins them: `p_world = Rx(π) · p_O1` (x = X1, y = −Y1, z = −Z1, no
-//!   translation; [`nav_to_world_mm`], [`world_to_nav_mm`]). Every conversion goes through
+//!   translation; [`world_from_nav_mm`], [`nav_from_world_mm`]). Every conversion goes through
 //!   it.
 //! - The target's base frame has O1's axes (check.rs), so in the world it is rotated by
 //!   Rx(π): [`RigMount::hanging`]. The chaser's base frame is O1 turned 180° about X1, so in
@@ -50,6 +50,7 @@
 //! one fixed joint clamps the target top body (the gear) to the chaser top body (the
 //! gripper) at their current relative pose (one joint fixes the two bodies fully; three
 //! would be redundant).
+use controller::frames::NavFromGripper;
 use std::collections::HashMap;
 
 use controller::gear::{GearGeometry, GearPose};
@@ -64,7 +65,7 @@ use crate::config::{ChaserConfig, TargetRig, WorldConfig};
 use crate::contacts::{Collector, ColliderInfo, ColliderRole, ContactEvent, KEYPOINT_NAMES};
 use crate::gear_parts::{self, PartShape};
 use crate::mount::{
-    chaser_base_to_nav, chaser_home_o3, chaser_platform_pose, target_base, target_platform_pose,
+    chaser_home_o3, chaser_platform_pose, nav_from_chaser_base, target_base, target_platform_pose,
 };
 use crate::rig::{MM_PER_M, PLATE_THICKNESS_MM, PhysicsTiming, RigConfig, RigMount, StewartRig};
 use crate::stewart::{LegCommand, PlatformPose, StewartError};
@@ -111,12 +112,12 @@ fn world_from_nav() -> DQuat {
 }
 
 /// An O1 point (mm) in the world (mm).
-pub fn nav_to_world_mm(p: DVec3) -> DVec3 {
+pub fn world_from_nav_mm(p: DVec3) -> DVec3 {
     world_from_nav() * p
 }
 
 /// A world point (mm) in O1 (mm).
-pub fn world_to_nav_mm(p: DVec3) -> DVec3 {
+pub fn nav_from_world_mm(p: DVec3) -> DVec3 {
     world_from_nav().inverse() * p
 }
 
@@ -234,14 +235,14 @@ impl Testbed {
     }
 
     /// As [`Self::new`] with the gear at `gear` (O2 in O1) instead of its rest pose and
-    /// the gripper's O3 at `chaser.0` (O1, mm) turned by `chaser.1` (O1) from its home
-    /// attitude instead of home; each platform's motors hold it there. Used to place the
+    /// the gripper at `chaser` (O3 in O1; its rotation from the home attitude) instead of
+    /// home; each platform's motors hold it there. Used to place the
     /// testbed directly (datasets, stills) without flying it there. Errors as
     /// [`Self::new`], and name the platform whose pose is out of its stroke.
     pub fn new_posed(
         config: &WorldConfig,
         gear: Option<&GearPose>,
-        chaser: Option<(DVec3, DMat3)>,
+        chaser: Option<NavFromGripper>,
     ) -> Result<Self, TestbedError> {
         let target_cfg = config.target.clone();
         let chaser_cfg = config.chaser.clone();
@@ -266,12 +267,12 @@ impl Testbed {
         };
         let w = world_from_nav();
         let target_mount = RigMount {
-            translation_mm: nav_to_world_mm(target_base(&target_cfg)),
+            translation_mm: world_from_nav_mm(target_base(&target_cfg)),
             rotation: w,
         };
         let chaser_mount = RigMount {
-            translation_mm: nav_to_world_mm(DVec3::from_array(chaser_cfg.base_position_mm)),
-            rotation: (w * DQuat::from_mat3(&chaser_base_to_nav())).normalize(),
+            translation_mm: world_from_nav_mm(DVec3::from_array(chaser_cfg.base_position_mm)),
+            rotation: (w * DQuat::from_mat3(&nav_from_chaser_base())).normalize(),
         };
         let gear_pose = gear.copied().unwrap_or_else(|| target_cfg.rest_pose());
         if !gear_pose.is_finite() {
@@ -294,8 +295,8 @@ impl Testbed {
             error,
         })?;
         let chaser_pose = match chaser {
-            Some((o3, r)) if o3.is_finite() && r.is_finite() => {
-                chaser_platform_pose(&chaser_cfg, o3, r)
+            Some(g) if g.is_finite() => {
+                chaser_platform_pose(&chaser_cfg, g.translation_mm, g.rotation)
             }
             Some(_) => {
                 return Err(TestbedError::Invalid {
@@ -595,7 +596,7 @@ impl Testbed {
         // camera at O1, and a foot along the floor to the base plate's rim. Fixed with the
         // base; it collides with the gear only (never reached in a docking).
         let base_nav = DVec3::from_array(chaser_cfg.base_position_mm);
-        let to_base = chaser_base_to_nav().transpose();
+        let to_base = nav_from_chaser_base().transpose();
         let rim = chaser_cfg.platform.base_radius_mm + 20.0;
         let floor = base_nav.z;
         let mut bracket = vec![(
@@ -774,12 +775,12 @@ impl Testbed {
         }
     }
 
-    /// The gripper's true O3 in O1 (mm) and its rotation gripper → O1 (ground truth).
-    pub fn o3(&self) -> (DVec3, DMat3) {
+    /// The gripper's true pose, O3 in O1 (ground truth).
+    pub fn o3(&self) -> NavFromGripper {
         let (q, p) = self.body_in_nav(self.chaser.top());
         let o3 = p + q * (DVec3::Z * self.chaser_cfg.gripper.height_mm);
         let r = DMat3::from_quat(q) * DMat3::from_rotation_x(std::f64::consts::PI);
-        (o3, r)
+        NavFromGripper::new(r, o3)
     }
 
     /// The target platform and gear this testbed was built from.
@@ -792,11 +793,11 @@ impl Testbed {
         &self.chaser_cfg
     }
 
-    /// The chaser's own estimate of its O3 pose (O1, mm; rotation from home, O1): its six
+    /// The chaser's own estimate of its gripper's pose (O3 in O1): its six
     /// leg encoders ([`StewartRig::measured_lengths`]) through the forward kinematics from
     /// `guess`. This is the chaser's own state, what its controller may use; `None` when
     /// the forward kinematics does not converge.
-    pub fn chaser_encoder_o3(&self, guess: &PlatformPose) -> Option<(DVec3, DMat3)> {
+    pub fn chaser_encoder_o3(&self, guess: &PlatformPose) -> Option<NavFromGripper> {
         let lengths = self.chaser.measured_lengths(&self.world.bodies);
         let pose = self.chaser_cfg.platform.forward(&lengths, guess).ok()?;
         Some(crate::mount::chaser_o3_of(&self.chaser_cfg, &pose))
@@ -808,7 +809,7 @@ impl Testbed {
         &self,
         guess: &PlatformPose,
         mut read: impl FnMut(f64) -> f64,
-    ) -> Option<(DVec3, DMat3)> {
+    ) -> Option<NavFromGripper> {
         let lengths = self
             .chaser
             .measured_lengths(&self.world.bodies)
@@ -1013,7 +1014,7 @@ mod tests {
         hold_s: f64,
         events: &mut Vec<ContactEvent>,
     ) {
-        let start = tb.o3().0;
+        let start = tb.o3().translation_mm;
         let dt = tb.timing().dt_s;
         let travel = start.distance(goal) / speed_mm_s;
         let n = (travel / dt).ceil() as usize;
@@ -1034,7 +1035,7 @@ mod tests {
             pitch_deg: -5.0,
             yaw_deg: 7.0,
         };
-        let q = DQuat::from_mat3(&g.gear_to_nav());
+        let q = DQuat::from_mat3(&g.nav_from_gear());
         let (yaw, pitch, roll) = q.to_euler(EulerRot::ZYX);
         assert!((roll.to_degrees() - 3.0).abs() < 1e-9);
         assert!((pitch.to_degrees() + 5.0).abs() < 1e-9);
@@ -1051,7 +1052,11 @@ mod tests {
         let rest = s.target.rest_pose();
         let (dp, da) = tb.gear_pose().error_to(&rest);
         assert!(dp < 0.1 && da < 0.01, "gear {dp} mm {da} deg");
-        let (o3, r) = tb.o3();
+        let NavFromGripper {
+            translation_mm: o3,
+            rotation: r,
+            ..
+        } = tb.o3();
         // Phase 1 of eq. 4: O3 h_CT + H_C below O2.
         let m = s.chaser.mechanism;
         let expected = rest.position_mm + DVec3::Z * (m.h_ct_mm + m.h_c_mm);
@@ -1078,7 +1083,7 @@ mod tests {
         fly(
             &mut tb,
             docking_o3(&s, &rest),
-            rest.gear_to_nav(),
+            rest.nav_from_gear(),
             100.0,
             0.1,
             &mut events,
@@ -1118,7 +1123,7 @@ mod tests {
         // 10 mm along Y1: every keypoint is out by 10 mm (the cradles still clear the
         // tires: the cradles sit below them).
         let goal = docking_o3(&s, &rest) + DVec3::Y * 10.0;
-        fly(&mut tb, goal, rest.gear_to_nav(), 100.0, 0.1, &mut events);
+        fly(&mut tb, goal, rest.nav_from_gear(), 100.0, 0.1, &mut events);
         match tb.try_lock() {
             LockResult::Missed { errors_mm, out } => {
                 let names: Vec<&str> = out.iter().map(|o| o.0).collect();
@@ -1157,7 +1162,7 @@ mod tests {
         // 15 mm forward and 10 mm above the docking height: the cradles press into the
         // tires off-centre, the keypoints outside their zones.
         let goal = docking_o3(&s, &rest) + DVec3::new(15.0, 0.0, -10.0);
-        fly(&mut tb, goal, rest.gear_to_nav(), 100.0, 0.1, &mut events);
+        fly(&mut tb, goal, rest.nav_from_gear(), 100.0, 0.1, &mut events);
         let hits: Vec<&ContactEvent> = events
             .iter()
             .filter(|e| e.kind == ContactKind::UndesiredCollision)
@@ -1205,7 +1210,7 @@ mod tests {
         let mut tb = Testbed::new(&s).unwrap();
         let mut events = Vec::new();
         run(&mut tb, 0.1, &mut events);
-        let (g0, o0) = (tb.gear_pose().position_mm, tb.o3().0);
+        let (g0, o0) = (tb.gear_pose().position_mm, tb.o3().translation_mm);
         // 1 mm along −Z1 for both: the gear up into its platform, O3 up away from its base.
         let mut gear = rest;
         gear.position_mm.z -= 1.0;
@@ -1217,7 +1222,7 @@ mod tests {
             events.extend(tb.step());
             let t = k as f64 * tb.timing().dt_s;
             tr.push((t, g0.z - tb.gear_pose().position_mm.z));
-            ch.push((t, o0.z - tb.o3().0.z));
+            ch.push((t, o0.z - tb.o3().translation_mm.z));
         }
         assert!(events.is_empty(), "{events:?}");
         for (what, rec) in [("target", &tr), ("chaser", &ch)] {
