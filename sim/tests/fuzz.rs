@@ -102,6 +102,7 @@ fn read_frame(dir: &Path, bytes: &[u8], declared: Option<(u32, u32)>) -> Result<
     match sim::input::read_frame(&path, 1280, 1024) {
         Ok(img) => prop_assert_eq!(img.dimensions(), (1280, 1024)),
         Err(why) => {
+            let why = why.to_string();
             prop_assert!(why.len() > 10, "no reason: {why:?}");
             if let Some((w, h)) = declared
                 && (w, h) != (1280, 1024)
@@ -235,7 +236,9 @@ fn peak_memory_is_bounded() {
             let bytes = png_declaring(w, h, kind, &[0; 256]);
             let path = dir.path().join("f.png");
             std::fs::write(&path, bytes).expect("write");
-            let why = sim::input::read_frame(&path, 1280, 1024).expect_err("refused");
+            let why = sim::input::read_frame(&path, 1280, 1024)
+                .expect_err("refused")
+                .to_string();
             assert!(why.contains("before decoding"), "{why}");
         }
     }

@@ -31,14 +31,58 @@ pub struct Series<'a> {
     pub dashed: bool,
 }
 
-/// A plot that failed to draw or write.
+/// A plot ([`line_plot`]) that failed to draw or write.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: cannot write the plot: {reason}")]
+#[error("{path}: cannot write the plot")]
 pub struct PlotError {
     /// The output file.
     pub path: String,
     /// Why.
-    pub reason: String,
+    #[source]
+    pub source: PlotFailure,
+}
+
+/// Why a [`PlotError`]'s plot failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotFailure {
+    /// No series has a finite point.
+    #[error("no finite points to plot")]
+    NoPoints,
+    /// The output path is taken by something else than a regular file.
+    #[error(transparent)]
+    Path(#[from] crate::output::PathError),
+    /// Drawing or encoding failed.
+    #[error(transparent)]
+    Draw(#[from] DrawError),
+    /// Writing the file failed.
+    #[error(transparent)]
+    Write(#[from] std::io::Error),
+}
+
+/// The error type of the bitmap backend the figures are drawn on.
+pub type BackendError = <BitMapBackend<'static> as plotters::backend::DrawingBackend>::ErrorType;
+
+/// Why a figure could not be drawn in memory ([`render_png`], [`panels_png`], ...); the
+/// underlying error is the source.
+#[derive(Debug, thiserror::Error)]
+pub enum DrawError {
+    /// A canvas without pixels.
+    #[error("empty canvas {width}×{height}")]
+    EmptyCanvas {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
+    /// The bitmap backend refused the canvas.
+    #[error("the canvas cannot be drawn on")]
+    Canvas(#[source] BackendError),
+    /// plotters failed to draw.
+    #[error("the figure cannot be drawn")]
+    Draw(#[from] DrawingAreaErrorKind<BackendError>),
+    /// PNG encoding failed.
+    #[error("the figure cannot be encoded as PNG")]
+    Encode(#[from] image::ImageError),
 }
 
 const PALETTE: [RGBColor; 5] = [
@@ -58,10 +102,11 @@ pub fn line_plot(
     series: &[Series<'_>],
 ) -> Result<(), PlotError> {
     register();
-    let err = |e: &dyn std::fmt::Display| PlotError {
+    let err = |e: PlotFailure| PlotError {
         path: path.display().to_string(),
-        reason: e.to_string(),
+        source: e,
     };
+    let draw = |e: DrawingAreaErrorKind<BackendError>| err(DrawError::from(e).into());
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -76,9 +121,9 @@ pub fn line_plot(
         }
     }
     if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
-        return Err(err(&"no finite points to plot"));
+        return Err(err(PlotFailure::NoPoints));
     }
-    crate::output::check_file(path).map_err(|why| err(&why))?;
+    crate::output::check_file(path).map_err(|e| err(e.into()))?;
     let pad = 0.05 * (y1 - y0).max(1e-9);
     // Drawn in memory and encoded here (plotters' own file encoder would bring a second
     // version of `image`), then written to a temporary name and renamed.
@@ -86,21 +131,21 @@ pub fn line_plot(
     let mut canvas = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut canvas, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(&e))?;
+        root.fill(&WHITE).map_err(draw)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-            .map_err(|e| err(&e))?;
+            .map_err(draw)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(y_label)
             .label_style(("sans-serif", 14))
             .draw()
-            .map_err(|e| err(&e))?;
+            .map_err(draw)?;
         for (k, s) in series.iter().enumerate() {
             let colour = PALETTE[k % PALETTE.len()];
             let style = ShapeStyle::from(colour).stroke_width(2);
@@ -114,12 +159,9 @@ pub fn line_plot(
             } else {
                 chart.draw_series(LineSeries::new(pts, style))
             };
-            drawn
-                .map_err(|e| err(&e))?
-                .label(s.label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
+            drawn.map_err(draw)?.label(s.label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
         }
         chart
             .configure_series_labels()
@@ -127,11 +169,11 @@ pub fn line_plot(
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
             .draw()
-            .map_err(|e| err(&e))?;
-        root.present().map_err(|e| err(&e))?;
+            .map_err(draw)?;
+        root.present().map_err(draw)?;
     }
-    let png = encode_rgb_png(&canvas, w, h).map_err(|e| err(&e))?;
-    crate::output::write_atomic(path, &png).map_err(|e| err(&e))
+    let png = encode_rgb_png(&canvas, w, h).map_err(|e| err(DrawError::Encode(e).into()))?;
+    crate::output::write_atomic(path, &png).map_err(|e| err(e.into()))
 }
 
 /// How a [`Curve`] is drawn.
@@ -198,25 +240,27 @@ pub fn palette(k: usize) -> RGBColor {
 }
 
 /// Encodes a packed RGB8 buffer of `w`×`h` pixels as a PNG.
-pub fn encode_rgb_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
+pub fn encode_rgb_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, image::ImageError> {
     use image::ImageEncoder;
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut out = Vec::with_capacity(rgb.len() / 8);
     PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Adaptive)
-        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
-        .map_err(|e| e.to_string())?;
+        .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)?;
     Ok(out)
 }
 
 /// Draws `draw` on a white `size` RGB canvas in memory (the bundled font registered) and
 /// returns the canvas as PNG bytes; nothing touches the disk.
-pub fn render_png<F>(size: (u32, u32), draw: F) -> Result<Vec<u8>, String>
+pub fn render_png<F>(size: (u32, u32), draw: F) -> Result<Vec<u8>, DrawError>
 where
-    F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+    F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), DrawError>,
 {
     let (w, h) = size;
     if w == 0 || h == 0 {
-        return Err(format!("empty canvas {w}×{h}"));
+        return Err(DrawError::EmptyCanvas {
+            width: w,
+            height: h,
+        });
     }
     render_png_on(
         image::RgbImage::from_pixel(w, h, image::Rgb([255; 3])),
@@ -226,23 +270,26 @@ where
 
 /// Draws `draw` over `canvas` (pixel coordinates of the canvas; the bundled font
 /// registered) and returns the result as PNG bytes.
-pub fn render_png_on<F>(mut canvas: image::RgbImage, draw: F) -> Result<Vec<u8>, String>
+pub fn render_png_on<F>(mut canvas: image::RgbImage, draw: F) -> Result<Vec<u8>, DrawError>
 where
-    F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+    F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), DrawError>,
 {
     register();
     let (w, h) = canvas.dimensions();
     if w == 0 || h == 0 {
-        return Err(format!("empty canvas {w}×{h}"));
+        return Err(DrawError::EmptyCanvas {
+            width: w,
+            height: h,
+        });
     }
     {
         let backend = BitMapBackend::with_buffer_and_format(&mut canvas, (w, h))
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::Canvas)?;
         let root = backend.into_drawing_area();
         draw(&root)?;
-        root.present().map_err(|e| e.to_string())?;
+        root.present()?;
     }
-    encode_rgb_png(canvas.as_raw(), w, h)
+    encode_rgb_png(canvas.as_raw(), w, h).map_err(DrawError::Encode)
 }
 
 /// A figure of `grid` = (rows, columns) [`Panel`]s under an overall `title`, as PNG bytes
@@ -253,13 +300,12 @@ pub fn panels_png(
     size: (u32, u32),
     grid: (usize, usize),
     panels: &[Panel],
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, DrawError> {
     render_png(size, |root| {
         let body = if title.is_empty() {
             root.clone()
         } else {
-            root.titled(title, ("sans-serif", 24))
-                .map_err(|e| e.to_string())?
+            root.titled(title, ("sans-serif", 24))?
         };
         let areas = body.split_evenly((grid.0.max(1), grid.1.max(1)));
         for (area, panel) in areas.iter().zip(panels) {
@@ -321,8 +367,7 @@ const CAPTION: u32 = 30;
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
     p: &Panel,
-) -> Result<(), String> {
-    let e = |e: &dyn std::fmt::Display| e.to_string();
+) -> Result<(), DrawError> {
     let (x0, x1, y0, y1, empty) = match bounds(p) {
         Some((x0, x1, y0, y1)) => {
             let (x0, x1) = padded(x0, x1);
@@ -356,8 +401,7 @@ fn draw_panel(
         .margin(MARGIN)
         .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d(x0..x1, ya..yb)
-        .map_err(|x| e(&x))?;
+        .build_cartesian_2d(x0..x1, ya..yb)?;
     let fmt_y = move |v: &f64| {
         let v = flip * *v;
         let v = if v == 0.0 { 0.0 } else { v };
@@ -378,16 +422,13 @@ fn draw_panel(
         .label_style(("sans-serif", 13))
         .axis_desc_style(("sans-serif", 14))
         .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|x| e(&x))?;
+        .draw()?;
     if empty {
-        chart
-            .draw_series(std::iter::once(Text::new(
-                "no data",
-                (0.45, 0.5),
-                ("sans-serif", 16).into_font(),
-            )))
-            .map_err(|x| e(&x))?;
+        chart.draw_series(std::iter::once(Text::new(
+            "no data",
+            (0.45, 0.5),
+            ("sans-serif", 16).into_font(),
+        )))?;
     }
     let grey = RGBColor(120, 120, 120);
     for (x, label) in &p.vlines {
@@ -395,17 +436,13 @@ fn draw_panel(
             continue;
         }
         let line = [(*x, ya), (*x, yb)];
-        chart
-            .draw_series(DashedLineSeries::new(line, 4, 4, grey.stroke_width(1)))
-            .map_err(|x| e(&x))?;
+        chart.draw_series(DashedLineSeries::new(line, 4, 4, grey.stroke_width(1)))?;
         let top = yb - 0.03 * (yb - ya);
-        chart
-            .draw_series(std::iter::once(Text::new(
-                label.clone(),
-                (*x + 0.005 * (x1 - x0), top),
-                ("sans-serif", 14).into_font().color(&grey),
-            )))
-            .map_err(|x| e(&x))?;
+        chart.draw_series(std::iter::once(Text::new(
+            label.clone(),
+            (*x + 0.005 * (x1 - x0), top),
+            ("sans-serif", 14).into_font().color(&grey),
+        )))?;
     }
     let mut labelled = false;
     for c in &p.curves {
@@ -421,8 +458,7 @@ fn draw_panel(
                     run.into_iter()
                         .map(|pt| Circle::new(pt, width + 1, colour.filled())),
                 ),
-            }
-            .map_err(|x| e(&x))?;
+            }?;
             if first {
                 if let Some(label) = &c.label {
                     labelled = true;
@@ -447,8 +483,7 @@ fn draw_panel(
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|x| e(&x))?;
+            .draw()?;
     }
     Ok(())
 }

@@ -19,23 +19,38 @@ use plotters::prelude::*;
 
 use crate::episode::record::{EpisodeRecord, Outcome, Pose6, Sample};
 use crate::output::write_atomic;
-use crate::plot::{Curve, Panel, Stroke, panels_png, render_png_on};
+use crate::plot::{Curve, DrawError, Panel, Stroke, panels_png, render_png_on};
 
 /// A report file that could not be written.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: cannot write the episode report: {reason}")]
+#[error("{path}: cannot write the episode report")]
 pub struct ReportError {
     /// The file or folder.
     pub path: PathBuf,
     /// Why.
-    pub reason: String,
+    #[source]
+    pub source: ReportFailure,
+}
+
+/// Why a [`ReportError`]'s file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportFailure {
+    /// Creating the folder or writing the file failed.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// The record could not be serialized.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Draw(#[from] DrawError),
 }
 
 impl ReportError {
-    fn new(path: &Path, reason: impl std::fmt::Display) -> Self {
+    fn new(path: &Path, source: impl Into<ReportFailure>) -> Self {
         Self {
             path: path.to_owned(),
-            reason: reason.to_string(),
+            source: source.into(),
         }
     }
 }
@@ -76,7 +91,7 @@ pub fn write_episode(
 ) -> Result<Vec<PathBuf>, ReportError> {
     std::fs::create_dir_all(dir).map_err(|e| ReportError::new(dir, e))?;
     let mut written = Vec::new();
-    let mut put = |name: &str, bytes: Result<Vec<u8>, String>| -> Result<(), ReportError> {
+    let mut put = |name: &str, bytes: Result<Vec<u8>, ReportFailure>| -> Result<(), ReportError> {
         let path = dir.join(name);
         let bytes = bytes.map_err(|e| ReportError::new(&path, e))?;
         write_atomic(&path, &bytes).map_err(|e| ReportError::new(&path, e))?;
@@ -85,19 +100,34 @@ pub fn write_episode(
     };
     put(
         "episode.json",
-        serde_json::to_vec_pretty(rec).map_err(|e| e.to_string()),
+        serde_json::to_vec_pretty(rec).map_err(ReportFailure::from),
     )?;
     put(
         "trajectory.csv",
         Ok(trajectory_csv(&rec.samples).into_bytes()),
     )?;
     put("frames.csv", Ok(frames_csv(rec).into_bytes()))?;
-    put("fig18_z_x_pitch.png", fig18(rec, h_t_mm))?;
-    put("fig19_prediction_error.png", fig19(rec))?;
-    put("fig20_six_components.png", fig20(rec, h_t_mm))?;
-    put("fig21_triangles.png", fig21(rec, gear, h_t_mm))?;
+    put(
+        "fig18_z_x_pitch.png",
+        fig18(rec, h_t_mm).map_err(ReportFailure::from),
+    )?;
+    put(
+        "fig19_prediction_error.png",
+        fig19(rec).map_err(ReportFailure::from),
+    )?;
+    put(
+        "fig20_six_components.png",
+        fig20(rec, h_t_mm).map_err(ReportFailure::from),
+    )?;
+    put(
+        "fig21_triangles.png",
+        fig21(rec, gear, h_t_mm).map_err(ReportFailure::from),
+    )?;
     if !rec.kept_frames.is_empty() {
-        put("contact_sheet.png", contact_sheet(rec))?;
+        put(
+            "contact_sheet.png",
+            contact_sheet(rec).map_err(ReportFailure::from),
+        )?;
     }
     Ok(written)
 }
@@ -306,7 +336,7 @@ fn component_panel(rec: &EpisodeRecord, k: usize, h_t_mm: f64, tag: &str) -> Pan
 }
 
 /// Fig. 18: Z, X and pitch against time.
-fn fig18(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, String> {
+fn fig18(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, DrawError> {
     let panels = [
         component_panel(rec, 2, h_t_mm, "(a) "),
         component_panel(rec, 0, h_t_mm, "(b) "),
@@ -322,7 +352,7 @@ fn fig18(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, String> {
 
 /// Fig. 20: the six components against time, 2 rows × 3 columns in the paper's order
 /// (Z, X, Y, roll, pitch, yaw).
-fn fig20(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, String> {
+fn fig20(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, DrawError> {
     const ORDER: [(usize, &str); 6] = [
         (2, "(a) "),
         (0, "(b) "),
@@ -345,7 +375,7 @@ fn fig20(rec: &EpisodeRecord, h_t_mm: f64) -> Result<Vec<u8>, String> {
 
 /// Fig. 19: predicted − measured and predicted − true Z at each measurement, with the
 /// ±4 mm redundancy of the paper.
-fn fig19(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
+fn fig19(rec: &EpisodeRecord) -> Result<Vec<u8>, DrawError> {
     let p = &rec.predictions;
     let vs_meas: Vec<(f64, f64)> = p
         .iter()
@@ -457,7 +487,7 @@ type View = (&'static str, &'static str, fn(DVec3) -> (f64, f64), usize);
 
 /// Fig. 21: side view X1–Z1 and top view X1–Y1 of the gear's and the chaser's triangles
 /// every ~0.5 s, the O2 and O3 paths, the final triangles solid.
-fn fig21(rec: &EpisodeRecord, gear: &GearGeometry, h_t_mm: f64) -> Result<Vec<u8>, String> {
+fn fig21(rec: &EpisodeRecord, gear: &GearGeometry, h_t_mm: f64) -> Result<Vec<u8>, DrawError> {
     let s = &rec.samples;
     let picks = every_half_second(s);
     let views: [View; 2] = [
@@ -562,7 +592,7 @@ type Thumb = (f64, image::RgbaImage, f64, Option<[[f64; 2]; 3]>);
 
 /// The kept frames as a grid of thumbnails, the keypoints found as crosses (A red, B
 /// green, C blue), the time in the top-left corner.
-fn contact_sheet(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
+fn contact_sheet(rec: &EpisodeRecord) -> Result<Vec<u8>, DrawError> {
     let thumbs: Vec<Thumb> = rec
         .kept_frames
         .iter()
@@ -591,7 +621,6 @@ fn contact_sheet(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
         image::imageops::replace(&mut canvas, &rgb, i64::from(x0), i64::from(y0));
     }
     render_png_on(canvas, |root| {
-        let e = |x: &dyn std::fmt::Display| x.to_string();
         for (i, (t, _, scale, kp)) in thumbs.iter().enumerate() {
             let (x0, y0) = place(i);
             let caption = match kp {
@@ -607,14 +636,12 @@ fn contact_sheet(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
                     ),
                 ],
                 BLACK.mix(0.6).filled(),
-            ))
-            .map_err(|x| e(&x))?;
+            ))?;
             root.draw(&Text::new(
                 caption,
                 (x0 as i32 + 5, y0 as i32 + 3),
                 ("sans-serif", 15).into_font().color(&WHITE),
-            ))
-            .map_err(|x| e(&x))?;
+            ))?;
             if let Some(kp) = kp {
                 for (k, p) in kp.iter().enumerate() {
                     if !(p[0].is_finite() && p[1].is_finite()) {
@@ -625,14 +652,12 @@ fn contact_sheet(rec: &EpisodeRecord) -> Result<Vec<u8>, String> {
                         x0 as i32 + (p[0] * scale).round() as i32,
                         y0 as i32 + (p[1] * scale).round() as i32,
                     );
-                    root.draw(&Cross::new(at, 5, colour.stroke_width(2)))
-                        .map_err(|x| e(&x))?;
+                    root.draw(&Cross::new(at, 5, colour.stroke_width(2)))?;
                     root.draw(&Text::new(
                         KEYPOINTS[k],
                         (at.0 + 6, at.1 - 16),
                         ("sans-serif", 13).into_font().color(&colour),
-                    ))
-                    .map_err(|x| e(&x))?;
+                    ))?;
                 }
             }
         }

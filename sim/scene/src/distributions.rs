@@ -21,25 +21,47 @@ pub enum Dist {
     },
 }
 
+/// Why a [`Dist`]'s parameters are refused ([`Dist::validate`]); the message is the
+/// reason, without the field (the caller names it).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum DistError {
+    /// A fixed value that is not finite.
+    #[error("the fixed value must be finite")]
+    FixedNotFinite,
+    /// A uniform bound that is not finite.
+    #[error("uniform bounds must be finite")]
+    UniformNotFinite,
+    /// A uniform range whose minimum is above its maximum.
+    #[error("uniform min {} is above max {}", crate::issue::num(*.min), crate::issue::num(*.max))]
+    UniformReversed {
+        /// The minimum given.
+        min: f64,
+        /// The maximum given.
+        max: f64,
+    },
+    /// A normal mean or sd that is not finite.
+    #[error("normal mean and sd must be finite")]
+    NormalNotFinite,
+    /// A negative normal sd.
+    #[error("normal sd {} is negative", crate::issue::num(*.0))]
+    NegativeSd(f64),
+}
+
 impl Dist {
-    /// Checks the parameters; the error is the reason.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), DistError> {
         match *self {
-            Self::Fixed(v) if !v.is_finite() => Err("the fixed value must be finite".into()),
+            Self::Fixed(v) if !v.is_finite() => Err(DistError::FixedNotFinite),
             Self::Uniform([lo, hi]) if !(lo.is_finite() && hi.is_finite()) => {
-                Err("uniform bounds must be finite".into())
+                Err(DistError::UniformNotFinite)
             }
-            Self::Uniform([lo, hi]) if lo > hi => Err(format!(
-                "uniform min {} is above max {}",
-                crate::issue::num(lo),
-                crate::issue::num(hi)
-            )),
+            Self::Uniform([lo, hi]) if lo > hi => {
+                Err(DistError::UniformReversed { min: lo, max: hi })
+            }
             Self::Normal { mean, sd } if !(mean.is_finite() && sd.is_finite()) => {
-                Err("normal mean and sd must be finite".into())
+                Err(DistError::NormalNotFinite)
             }
-            Self::Normal { sd, .. } if sd < 0.0 => {
-                Err(format!("normal sd {} is negative", crate::issue::num(sd)))
-            }
+            Self::Normal { sd, .. } if sd < 0.0 => Err(DistError::NegativeSd(sd)),
             _ => Ok(()),
         }
     }
@@ -104,7 +126,7 @@ impl Randomize {
         for (name, d, min) in fields {
             let Some(d) = d else { continue };
             let field = format!("{prefix}.{name}");
-            d.validate().map_err(|r| (field.clone(), r))?;
+            d.validate().map_err(|r| (field.clone(), r.to_string()))?;
             if let Some(min) = min
                 && d.range().0 < min
             {

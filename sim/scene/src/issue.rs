@@ -108,6 +108,19 @@ pub fn num(v: f64) -> String {
     }
 }
 
+/// `e` and its sources, joined by ": ", as `docksim` prints an error: for an error put
+/// into a message whole (an error chain's sources are not repeated in its messages).
+pub fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
+}
+
 /// `text` safe for a terminal: control characters (escape sequences, newlines, NUL)
 /// escaped as `\u{1b}`, `\n`, ...; everything else as it is.
 pub fn printable(text: &str) -> String {

@@ -217,13 +217,20 @@ impl Default for RenderConfig {
 /// A scene that could not be read; the message names the file, the field and the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    /// The file could not be read.
+    /// The file could not be read: not a regular file, too large, or an I/O error.
+    #[error("{path}: {}", crate::issue::chain(error))]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why, with its cause (not a `source`, so that error chains do not repeat it).
+        error: crate::input::ReadError,
+    },
+    /// The file is not UTF-8 text.
     #[error("{path}: {reason}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// Why ("cannot read the scene file: " and the I/O error's message, or what the
-        /// file is instead; not a `source`, so that error chains do not repeat it).
+        /// Why (a UTF-16 byte-order mark, an invalid byte).
         reason: String,
     },
     /// The JSON is malformed or a field is missing, unknown or of the wrong type.
@@ -294,7 +301,10 @@ impl Scene {
             reason,
         };
         let bytes = crate::input::read_bounded(path, crate::input::MAX_SCENE_BYTES, "scene file")
-            .map_err(io)?;
+            .map_err(|error| SceneError::Read {
+            path: path.to_owned(),
+            error,
+        })?;
         if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
             return Err(io(
                 "the scene file starts with a UTF-16 byte-order mark: save it as UTF-8".into(),

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use super::manifest::{read_manifest, read_runs};
 use super::{
     BatchError, BatchOptions, MODEL_VERSION, Manifest, RunLine, Summary, draw_run, io_err,
-    mcnemar_exact, run_batch, run_seed, scene_hash, summary,
+    mcnemar_exact, path_err, run_batch, run_seed, scene_hash, summary,
 };
 use crate::episode::{EpisodeOptions, EpisodeRecord, run_episode_with};
 use crate::frames::{FrameSource, ViewKind};
@@ -57,7 +57,7 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Comparison, BatchEr
         prediction: Some(on),
         ..opts.clone()
     };
-    crate::output::check_dir(&opts.out).map_err(|why| io_err(&opts.out, why))?;
+    crate::output::check_dir(&opts.out).map_err(|e| path_err(&opts.out, e))?;
     run_batch(scene, &arm(true))?;
     run_batch(scene, &arm(false))?;
     let read_arm = |on: bool| {
@@ -215,6 +215,6 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
         "t (s)",
         "Z1 (down, mm)",
         &series,
-    )
-    .map_err(|e| io_err(&path, e))
+    )?;
+    Ok(())
 }

@@ -36,14 +36,17 @@ fn first_model_version() -> u32 {
 
 /// Holds `dir`'s advisory lock until dropped (see [`crate::output::lock_folder`]).
 pub(super) fn lock_folder(dir: &Path) -> Result<fs::File, BatchError> {
-    crate::output::lock_folder(dir).map_err(|(path, why)| io_err(&path, why))
+    Ok(crate::output::lock_folder(dir)?)
 }
 
 /// Reads and parses a `batch.json`.
 pub(super) fn read_manifest(path: &Path) -> Result<Manifest, BatchError> {
     let bytes =
         crate::input::read_bounded(path, crate::input::MAX_MANIFEST_BYTES, "batch manifest")
-            .map_err(|why| io_err(path, why))?;
+            .map_err(|source| BatchError::Read {
+                path: path.to_owned(),
+                source,
+            })?;
     let text = String::from_utf8(bytes).map_err(|_| io_err(path, "not UTF-8 text"))?;
     serde_json::from_str(&text).map_err(|e| io_err(path, format!("not a batch manifest: {e}")))
 }

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 
 use super::manifest::{lock_folder, read_manifest, read_run_lines};
 use super::stats::write_summary;
-use super::{BatchError, LOCK_FILE, MERGE_RECORD, Manifest, RunLine, Summary, io_err};
+use super::{BatchError, LOCK_FILE, MERGE_RECORD, Manifest, RunLine, Summary, io_err, path_err};
 use crate::output::write_atomic;
 
 /// Merges shard folders into `out`: the same runs and summary one machine gives. Refuses
@@ -83,7 +83,7 @@ fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
 /// [`merge`]; with `partial`, a merge covering fewer than the planned runs is written too
 /// (the summary's `runs` and `runs_planned` say how many of how many).
 pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Summary, BatchError> {
-    crate::output::check_dir(out).map_err(|why| io_err(out, why))?;
+    crate::output::check_dir(out).map_err(|e| path_err(out, e))?;
     if let Some(out_c) = resolved(out) {
         for d in dirs {
             let Ok(c) = fs::canonicalize(d) else { continue };

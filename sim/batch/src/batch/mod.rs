@@ -56,9 +56,40 @@ pub enum BatchError {
     /// Folders that cannot be merged.
     #[error("cannot merge: {0}")]
     Merge(String),
+    /// A path of the batch holds something else than what is meant (a file, a folder).
+    #[error("{path}")]
+    Path {
+        /// The file or folder.
+        path: PathBuf,
+        /// What it holds instead.
+        #[source]
+        source: crate::output::PathError,
+    },
+    /// The folder's lock cannot be taken.
+    #[error("{}", .0.path().display())]
+    Lock(#[from] crate::output::LockError),
+    /// A manifest cannot be read.
+    #[error("{path}")]
+    Read {
+        /// The manifest.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::input::ReadError,
+    },
+    /// The comparison's plot cannot be written.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
     /// The renderer could not start.
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
+}
+
+fn path_err(path: &Path, source: crate::output::PathError) -> BatchError {
+    BatchError::Path {
+        path: path.to_owned(),
+        source,
+    }
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> BatchError {

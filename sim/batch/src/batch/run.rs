@@ -14,7 +14,7 @@ use super::manifest::{lock_folder, read_manifest, read_runs};
 use super::stats::write_summary;
 use super::{
     BatchError, BatchOptions, JOBS_PER_CORE, MAX_RUNS, MODEL_VERSION, Manifest, Summary, draw_run,
-    io_err, max_jobs, run_seed, scene_hash,
+    io_err, max_jobs, path_err, run_seed, scene_hash,
 };
 use crate::episode::{EpisodeOptions, EpisodeRecord, run_episode_with};
 use crate::frames::{FrameSource, ViewKind};
@@ -203,7 +203,7 @@ pub fn run_batch_counted(
     };
     crate::check::check(scene)
         .map_err(|e| BatchError::Option(format!("the scene is refused: {e}")))?;
-    crate::output::check_dir(&opts.out).map_err(|why| io_err(&opts.out, why))?;
+    crate::output::check_dir(&opts.out).map_err(|e| path_err(&opts.out, e))?;
     fs::create_dir_all(&opts.out)
         .map_err(|e| io_err(&opts.out, format!("cannot create it: {e}")))?;
     let _lock = lock_folder(&opts.out)?;
@@ -219,7 +219,7 @@ pub fn run_batch_counted(
     let mpath = opts.out.join("batch.json");
     let rpath = opts.out.join("runs.jsonl");
     for p in [&mpath, &rpath, &opts.out.join("summary.json")] {
-        crate::output::check_file(p).map_err(|why| io_err(p, why))?;
+        crate::output::check_file(p).map_err(|e| path_err(p, e))?;
     }
     let has_runs = fs::metadata(&rpath).is_ok_and(|m| m.len() > 0);
     let old = if fs::symlink_metadata(&mpath).is_ok() {
@@ -229,7 +229,8 @@ pub fn run_batch_counted(
                 return Err(io_err(
                     &mpath,
                     format!(
-                        "{e}; {} holds runs whose batch is therefore unknown: refusing to adopt them (move runs.jsonl away or use another --out)",
+                        "{}; {} holds runs whose batch is therefore unknown: refusing to adopt them (move runs.jsonl away or use another --out)",
+                        docksim_scene::issue::chain(&e),
                         rpath.display()
                     ),
                 ));

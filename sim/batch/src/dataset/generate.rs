@@ -20,9 +20,9 @@ use super::images::encode_grey_png;
 use super::manifest::{IMAGE_DIRS, check_split, dataset_folder, frame_paths, read_label_lines};
 use super::readme::dataset_readme;
 use super::{
-    DatasetError, DatasetManifest, DatasetOptions, DatasetSummary, LABEL_LINES, MANIFEST,
-    MAX_DISTRACTORS, MAX_FRAMES, RENDER_VERSION, depth_image, encode_png, frame_labels_json,
-    label_frame, tire_ids, write_atomic, write_err,
+    DatasetError, DatasetManifest, DatasetOptions, DatasetSummary, FolderError, LABEL_LINES,
+    MANIFEST, MAX_DISTRACTORS, MAX_FRAMES, RENDER_VERSION, depth_image, encode_png,
+    frame_labels_json, label_frame, tire_ids, write_atomic, write_err,
 };
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::View;
@@ -158,9 +158,9 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             opts.frames
         )));
     }
-    crate::output::check_dir(&opts.out).map_err(|reason| DatasetError::Output {
+    crate::output::check_dir(&opts.out).map_err(|e| DatasetError::Folder {
         path: opts.out.clone(),
-        reason,
+        source: e.into(),
     })?;
     if !(0.0..=1.0).contains(&opts.occluded_fraction) {
         return Err(DatasetError::Option(
@@ -187,16 +187,21 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         render_version: RENDER_VERSION,
         domain: opts.domain,
     };
-    let output = |reason: String| DatasetError::Output {
+    let refused = |source: FolderError| DatasetError::Folder {
         path: opts.out.clone(),
-        reason,
+        source,
     };
-    dataset_folder(&opts.out, &manifest).map_err(output)?;
-    fs::create_dir_all(&opts.out).map_err(|e| output(format!("cannot create it: {e}")))?;
-    let _lock = crate::output::lock_folder(&opts.out)
-        .map_err(|(path, reason)| DatasetError::Output { path, reason })?;
+    dataset_folder(&opts.out, &manifest).map_err(refused)?;
+    fs::create_dir_all(&opts.out).map_err(|e| DatasetError::Output {
+        path: opts.out.clone(),
+        reason: format!("cannot create it: {e}"),
+    })?;
+    let _lock = crate::output::lock_folder(&opts.out).map_err(|e| DatasetError::Folder {
+        path: e.path().to_owned(),
+        source: e.into(),
+    })?;
     // Again under the lock: another dataset may have started meanwhile.
-    let resuming = dataset_folder(&opts.out, &manifest).map_err(output)?;
+    let resuming = dataset_folder(&opts.out, &manifest).map_err(refused)?;
     let scene_dir = opts.out.join(&opts.split).join("000000");
     let rgb_dir = scene_dir.join("rgb");
     let models_dir = opts.out.join("models");
@@ -227,7 +232,10 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     write_atomic(&readme, dataset_readme(scene, opts).as_bytes())
         .map_err(|e| write_err(&readme, e))?;
     let lpath = opts.out.join(LABEL_LINES);
-    crate::output::check_file(&lpath).map_err(|why| write_err(&lpath, why))?;
+    crate::output::check_file(&lpath).map_err(|source| DatasetError::NotAFile {
+        path: lpath.clone(),
+        source,
+    })?;
     let done = read_label_lines(&lpath, &scene_dir, opts.frames)?;
     let resumed = u32::try_from(done.len()).unwrap_or(u32::MAX);
     let mut lines_file = fs::OpenOptions::new()

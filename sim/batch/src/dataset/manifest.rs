@@ -59,9 +59,128 @@ pub const LABEL_LINES: &str = "labels.jsonl";
 /// Longest label line read back, bytes (a line is 2-40 KB, most of it the RLE mask).
 const MAX_LABEL_LINE_BYTES: u64 = 1 << 20;
 
+/// Why a folder cannot take a dataset; the message leaves the folder out (the caller,
+/// [`DatasetError::Folder`], names it) and an underlying error (I/O, JSON) is the source.
+#[derive(Debug, thiserror::Error)]
+pub enum FolderError {
+    /// The folder's path holds something else than a folder.
+    #[error(transparent)]
+    Kind(#[from] crate::output::PathError),
+    /// The folder's lock cannot be taken.
+    #[error(transparent)]
+    Lock(#[from] crate::output::LockError),
+    /// The folder holds a dataset's files but no `dataset.json`.
+    #[error(
+        "holds a dataset without a dataset.json (written before datasets had one, or by another tool) ({}): refusing to mix a dataset into it; use a new or empty folder",
+        listing(.names, *.count)
+    )]
+    Unlabelled {
+        /// Its first four entries, sorted.
+        names: Vec<String>,
+        /// How many entries it holds.
+        count: usize,
+    },
+    /// The folder holds other files and no `dataset.json`.
+    #[error(
+        "is not empty and holds no dataset.json ({}): refusing to mix a dataset into it; use a new or empty folder",
+        listing(.names, *.count)
+    )]
+    NotEmpty {
+        /// Its first four entries, sorted.
+        names: Vec<String>,
+        /// How many entries it holds.
+        count: usize,
+    },
+    /// Its `dataset.json` cannot be read.
+    #[error("{path}")]
+    Unreadable {
+        /// The manifest.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::input::ReadError,
+    },
+    /// Its `dataset.json` is not a dataset manifest.
+    #[error("{path}: not a dataset manifest, refusing to mix a dataset into the folder")]
+    NotAManifest {
+        /// The manifest.
+        path: PathBuf,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// It holds a dataset of another split.
+    #[error(
+        "holds another dataset (split {}); this one is split {}: use another --out",
+        crate::scene::printable(.old),
+        crate::scene::printable(.new)
+    )]
+    OtherSplit {
+        /// The folder's split.
+        old: String,
+        /// This dataset's.
+        new: String,
+    },
+    /// It holds a dataset of another [`RENDER_VERSION`].
+    #[error(
+        "holds a dataset rendered by another docksim (render version {old}; this one renders version {new}, see `RENDER_VERSION`): its frames would not match; use another --out"
+    )]
+    OtherRenderVersion {
+        /// The folder's render version.
+        old: u32,
+        /// This docksim's.
+        new: u32,
+    },
+    /// It holds a dataset of another domain randomization.
+    #[error(
+        "holds another dataset (domain randomization {old:?}); this one is {new:?}: use another --out"
+    )]
+    OtherDomain {
+        /// The folder's.
+        old: DomainRandomization,
+        /// This dataset's.
+        new: DomainRandomization,
+    },
+    /// It holds another dataset (scene, seed, frames or options).
+    #[error(
+        "holds another dataset ({}); this one is {}: use another --out",
+        describe(.old),
+        describe(.new)
+    )]
+    Other {
+        /// The folder's manifest.
+        old: Box<DatasetManifest>,
+        /// This dataset's.
+        new: Box<DatasetManifest>,
+    },
+}
+
+/// A folder's first entries for a message: "a, b, c, d, ..." (made printable).
+fn listing(names: &[String], count: usize) -> String {
+    format!(
+        "{}{}",
+        crate::scene::printable(&names.join(", ")),
+        if count > 4 { ", ..." } else { "" }
+    )
+}
+
+/// A manifest for a message: its scene, seed, frames and options.
+fn describe(m: &DatasetManifest) -> String {
+    format!(
+        "scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}",
+        crate::scene::printable(&m.scene),
+        m.scene_hash,
+        m.seed,
+        m.frames,
+        m.randomize_lighting,
+        m.randomize_noise,
+        m.occluded_fraction
+    )
+}
+
 /// Whether `out` can take the dataset `m`: `Ok(false)` for a new (or empty) folder,
-/// `Ok(true)` for this same dataset to resume, `Err(why)` for anything else.
-pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, String> {
+/// `Ok(true)` for this same dataset to resume, `Err` for anything else.
+pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, FolderError> {
     let Ok(entries) = fs::read_dir(out) else {
         return Ok(false);
     };
@@ -76,69 +195,51 @@ pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, St
     let mpath = out.join(MANIFEST);
     if fs::symlink_metadata(&mpath).is_err() {
         names.sort();
-        let shown = names.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
-        let what = if names
+        let count = names.len();
+        let unlabelled = names
             .iter()
-            .any(|n| n == "coco_keypoints.json" || n == "000000")
-        {
-            "holds a dataset without a dataset.json (written before datasets had one, or by another tool)"
+            .any(|n| n == "coco_keypoints.json" || n == "000000");
+        names.truncate(4);
+        return Err(if unlabelled {
+            FolderError::Unlabelled { names, count }
         } else {
-            "is not empty and holds no dataset.json"
-        };
-        return Err(format!(
-            "{what} ({}{}): refusing to mix a dataset into it; use a new or empty folder",
-            crate::scene::printable(&shown),
-            if names.len() > 4 { ", ..." } else { "" }
-        ));
+            FolderError::NotEmpty { names, count }
+        });
     }
     let bytes =
         crate::input::read_bounded(&mpath, crate::input::MAX_MANIFEST_BYTES, "dataset manifest")
-            .map_err(|why| format!("{}: {why}", mpath.display()))?;
-    let old: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| {
-        format!(
-            "{}: not a dataset manifest ({e}): refusing to mix a dataset into the folder",
-            mpath.display()
-        )
-    })?;
+            .map_err(|source| FolderError::Unreadable {
+                path: mpath.clone(),
+                source,
+            })?;
+    let old: DatasetManifest =
+        serde_json::from_slice(&bytes).map_err(|source| FolderError::NotAManifest {
+            path: mpath.clone(),
+            source,
+        })?;
     if old != *m && old.split != m.split {
-        return Err(format!(
-            "holds another dataset (split {}); this one is split {}: use another --out",
-            crate::scene::printable(&old.split),
-            crate::scene::printable(&m.split)
-        ));
+        return Err(FolderError::OtherSplit {
+            old: old.split,
+            new: m.split.clone(),
+        });
     }
     if old != *m && old.render_version != m.render_version {
-        return Err(format!(
-            "holds a dataset rendered by another docksim (render version {}; this one renders \
-             version {}, see `RENDER_VERSION`): its frames would not match; use another --out",
-            old.render_version, m.render_version
-        ));
+        return Err(FolderError::OtherRenderVersion {
+            old: old.render_version,
+            new: m.render_version,
+        });
     }
     if old != *m && old.domain != m.domain {
-        return Err(format!(
-            "holds another dataset (domain randomization {:?}); this one is {:?}: use another --out",
-            old.domain, m.domain
-        ));
+        return Err(FolderError::OtherDomain {
+            old: old.domain,
+            new: m.domain,
+        });
     }
     if old != *m {
-        return Err(format!(
-            "holds another dataset (scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}); \
-             this one is scene {} {}, seed {}, {} frames, lighting {}, noise {}, occluded {}: use another --out",
-            crate::scene::printable(&old.scene),
-            old.scene_hash,
-            old.seed,
-            old.frames,
-            old.randomize_lighting,
-            old.randomize_noise,
-            old.occluded_fraction,
-            crate::scene::printable(&m.scene),
-            m.scene_hash,
-            m.seed,
-            m.frames,
-            m.randomize_lighting,
-            m.randomize_noise,
-            m.occluded_fraction
-        ));
+        return Err(FolderError::Other {
+            old: Box::new(old),
+            new: Box::new(m.clone()),
+        });
     }
     Ok(true)
 }
@@ -156,8 +257,12 @@ pub(super) fn read_label_lines(
         return Ok(out);
     }
     let max = (u64::from(frames) + 16) * MAX_LABEL_LINE_BYTES;
-    let bytes =
-        crate::input::read_bounded(path, max, "label file").map_err(|why| write_err(path, why))?;
+    let bytes = crate::input::read_bounded(path, max, "label file").map_err(|source| {
+        DatasetError::ReadBack {
+            path: path.to_owned(),
+            source,
+        }
+    })?;
     for (n, line) in bytes.split(|&b| b == b'\n').enumerate() {
         if line.iter().all(u8::is_ascii_whitespace) {
             continue;

@@ -60,7 +60,7 @@ pub use domain::{DomainRandomization, MAX_DISTRACTORS};
 pub use generate::{StageTimes, frame_label_passes, generate};
 pub use images::{encode_png, write_image_atomic, write_png_atomic};
 pub use labels::{DEPTH_SCALE, FrameLabels, depth_image, label_frame, tire_ids};
-pub use manifest::{DatasetManifest, LABEL_LINES, MANIFEST, RENDER_VERSION};
+pub use manifest::{DatasetManifest, FolderError, LABEL_LINES, MANIFEST, RENDER_VERSION};
 
 /// BOP object id of the gear.
 pub const GEAR_OBJ_ID: u32 = 1;
@@ -160,6 +160,33 @@ pub enum DatasetError {
         rendered: u32,
         /// Frames written (PNG and label line) this run.
         written: u32,
+    },
+    /// The output folder cannot take the dataset.
+    #[error("output folder {path}")]
+    Folder {
+        /// The folder (or its lock file).
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: FolderError,
+    },
+    /// A file of the dataset is taken by something else than a regular file.
+    #[error("writing {path}")]
+    NotAFile {
+        /// The file.
+        path: PathBuf,
+        /// What it is instead.
+        #[source]
+        source: crate::output::PathError,
+    },
+    /// A file of the dataset (the label lines) cannot be read back.
+    #[error("writing {path}")]
+    ReadBack {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::input::ReadError,
     },
     /// A frame could not be written (the frames before it are complete and labelled).
     #[error("writing {path}: {reason}")]
