@@ -18,62 +18,24 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use cv_core::nalgebra::{Unit, Vector3, Vector4};
 use cv_core::sample_consensus::Estimator;
 use cv_core::{FeatureWorldMatch, Pose, WorldPoint};
-use glam::{DMat3, DQuat, DVec3};
-use rand::{RngExt, SeedableRng};
+use glam::DVec3;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 
-const GEAR: [DVec3; 3] = [
-    DVec3::new(-140.83, 0.0, 0.0),
-    DVec3::new(99.17, 100.0, 0.0),
-    DVec3::new(99.17, -100.0, 0.0),
-];
 const PROBLEMS: usize = 1024;
 
-struct Problem {
-    model: [DVec3; 3],
-    bearings: [DVec3; 3],
-    points: [DVec3; 3],
+#[allow(dead_code)] // The shared module holds what the tests and the example use too.
+mod problems {
+    include!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/support/p3p_problems.rs"
+    ));
 }
+use problems::{GEAR, Problem, random_problem};
 
+/// A random triangle about the origin (no offset: the bench's problems as before).
 fn random_model(rng: &mut ChaCha8Rng) -> [DVec3; 3] {
-    loop {
-        let mut p = || {
-            DVec3::new(
-                rng.random_range(-150.0..150.0),
-                rng.random_range(-150.0..150.0),
-                rng.random_range(-150.0..150.0),
-            )
-        };
-        let m = [p(), p(), p()];
-        if (0..3).all(|i| {
-            let (a, b, c) = (m[i], m[(i + 1) % 3], m[(i + 2) % 3]);
-            (b - a).length() >= 50.0 && (b - a).angle_between(c - a) >= 10f64.to_radians()
-        }) {
-            return m;
-        }
-    }
-}
-
-fn random_problem(rng: &mut ChaCha8Rng, model: [DVec3; 3]) -> Problem {
-    let centroid = (model[0] + model[1] + model[2]) / 3.0;
-    loop {
-        let mut n = || rng.sample::<f64, _>(StandardNormal);
-        let r = DMat3::from_quat(DQuat::from_xyzw(n(), n(), n(), n()).normalize());
-        let d = rng.random_range(260.0..520.0);
-        let cos_t = 1.0 - rng.random::<f64>() * (1.0 - 30f64.to_radians().cos());
-        let phi = rng.random_range(0.0..std::f64::consts::TAU);
-        let sin_t = (1.0 - cos_t * cos_t).sqrt();
-        let t = d * DVec3::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t) - r * centroid;
-        let points = model.map(|m| r * m + t);
-        if points.iter().all(|p| p.z > 20.0) {
-            return Problem {
-                model,
-                bearings: points.map(|p| p / p.z),
-                points,
-            };
-        }
-    }
+    problems::random_model(rng, 0.0)
 }
 
 type CrateInput = [FeatureWorldMatch<Unit<Vector3<f64>>>; 3];

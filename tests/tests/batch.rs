@@ -2,17 +2,11 @@
 //! one-machine summary, refusals; and the CI gate: a 20-run batch of the default scene
 //! must not fall significantly below the success rate `results/` records.
 
+use docksim_tests::scene;
 use std::path::{Path, PathBuf};
 
 use sim::Scene;
 use sim::batch::{BatchOptions, merge, run_batch};
-
-fn scene(name: &str) -> Scene {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenes")
-        .join(name);
-    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
-}
 
 fn opts(out: PathBuf, runs: u64, jobs: usize, shard: (u64, u64)) -> BatchOptions {
     BatchOptions {

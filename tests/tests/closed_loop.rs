@@ -4,17 +4,10 @@
 //! the Z prediction error stays within 4 mm (Fig. 18, 19); without prediction it does not
 //! dock (Fig. 16); with a 5 mm/s phase-3 speed it does not dock (Fig. 17).
 
-use std::path::Path;
+use docksim_tests::scene;
 
 use sim::Scene;
 use sim::episode::{EpisodeOptions, EpisodeRecord, Outcome, run_episode};
-
-fn scene(name: &str) -> Scene {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenes")
-        .join(name);
-    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
-}
 
 fn run(s: &Scene, prediction: Option<bool>) -> EpisodeRecord {
     let rec = run_episode(

@@ -2,23 +2,15 @@
 //! own controller, written against the `controller` crate alone, flies the testbed through
 //! `sim::episode::run_episode_controlled` without touching the episode loop.
 
-use std::path::Path;
+use docksim_tests::scene;
 
 use controller::Locator;
 use controller::docking::{ControllerStatus, DockingController, FrameReport};
 use controller::gear::GearPose;
 use controller::guidance::{ChaserPose, Command};
 use controller::vision::Frame;
-use sim::Scene;
 use sim::episode::{EpisodeOptions, Outcome, run_episode_controlled};
 use sim::frames::{FrameSource, ViewKind};
-
-fn scene(name: &str) -> Scene {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenes")
-        .join(name);
-    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
-}
 
 /// A cautious controller: it locates every frame with the paper's vision but never
 /// moves, holding the chaser's first encoder reading, and never locks.
