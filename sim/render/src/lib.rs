@@ -1,7 +1,11 @@
-//! docksim's renderer: the wgpu offscreen renderer (the README's layout): one device and pipeline
-//! for every frame, meshes of the scene's bodies in the camera frame, the navigation
-//! camera's pinhole projection (paper III-A1), ambient plus one directional light, and a
-//! single readback helper that returns an [`image::RgbaImage`].
+//! docksim's renderer: the camera of paper III-A1 as wgpu offscreen frames of the testbed.
+//! One device and pipeline for every frame (`device`), meshes of the world's colliders
+//! placed in the camera frame (`testbed`, `gear`, `mesh`), the navigation camera's exact
+//! pinhole projection (`camera`), ambient plus one directional light, a readback to an
+//! [`image::RgbaImage`] (`readback`); then the camera's effects on the CPU (`effects`: motion
+//! blur, lens distortion, defocus, exposure, counter-based pixel noise, computed only in a
+//! controller's region of interest when it gives one), label passes for datasets, and a CPU
+//! ray caster for exact depth (`raycast`).
 //!
 //! With no GPU, wgpu finds Mesa's llvmpipe through EGL (the GL backend) or lavapipe
 //! through Vulkan; `WGPU_BACKEND=gl|vulkan` and `WGPU_ADAPTER_NAME` pick one.
