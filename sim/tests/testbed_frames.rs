@@ -23,12 +23,11 @@ use sim::render::testbed::tire_id_of;
 use sim::world::mount::chaser_home_o3;
 use sim::world::testbed::Testbed;
 
-fn scene(name: &str) -> Scene {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenes")
-        .join(name);
-    Scene::load(&p).unwrap_or_else(|e| panic!("{e}"))
-}
+// The end-to-end tests' helpers (`docksim_tests`), one file for both packages.
+#[allow(dead_code)]
+#[path = "../../tests/src/lib.rs"]
+mod support;
+use support::scene;
 
 fn golden_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/testbed_camera_rest.png")

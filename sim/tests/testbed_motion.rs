@@ -4,12 +4,14 @@
 use glam::{DMat3, DVec3};
 use sim::scene::Scene;
 use sim::world::testbed::{Testbed, TestbedError};
-use std::path::Path;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/z-motion.json");
+// The end-to-end tests' helpers (`docksim_tests`), one file for both packages.
+#[allow(dead_code)]
+#[path = "../../tests/src/lib.rs"]
+mod support;
 
 fn scene() -> Scene {
-    Scene::load(Path::new(SCENE)).expect("scene")
+    support::scene("z-motion.json")
 }
 
 fn testbed(s: &Scene) -> Result<Testbed, TestbedError> {

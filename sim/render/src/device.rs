@@ -196,8 +196,8 @@ async fn pick_adapter(
             .ok_or(RenderError::AdapterNotNamed { wanted, found });
     }
     // With no GPU, prefer Mesa's llvmpipe on GL to lavapipe on Vulkan when both are
-    // installed and the user named no backend: measured here, a testbed frame takes
-    // 9.5 ms on GL and 12.8 ms on Vulkan (`cargo bench -p sim --bench render`).
+    // installed and the user named no backend: GL renders a testbed frame faster (the
+    // render bench, `cargo bench -p sim --bench render`; figures in the README).
     if std::env::var_os("WGPU_BACKEND").is_none() {
         let adapters = instance.enumerate_adapters(backends).await;
         let cpu_only = !adapters.is_empty()
