@@ -182,7 +182,7 @@ impl GearPose {
 
     /// A gear-frame point (mm) in the navigation frame.
     pub fn to_nav(&self, p_gear: DVec3) -> DVec3 {
-        self.nav_from_gear() * p_gear + self.position_mm
+        self.transform().point(p_gear)
     }
 
     /// True when every field is finite.

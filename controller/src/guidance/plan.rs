@@ -244,7 +244,7 @@ impl ChaserPose {
 
     /// A chaser-frame point (mm) in O1.
     pub fn to_nav(&self, p_chaser: DVec3) -> DVec3 {
-        self.nav_from_gripper() * p_chaser + self.position_mm
+        self.transform().point(p_chaser)
     }
 
     /// True when every field is finite.

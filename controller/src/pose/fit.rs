@@ -21,11 +21,12 @@
 //! variance (samples taken as independent; they are 5 px apart, beyond the renderer's
 //! blur, so this holds for the simulator's frames but underestimates for a blurrier lens).
 
-use glam::{DMat3, DVec2, DVec3};
+use glam::{DVec2, DVec3};
 use serde::Serialize;
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
+use crate::frames::{CamFromGear, CamFromNav};
 use crate::gear::{GearGeometry, GearPose};
 use crate::vision::{Frame, PixelRect};
 
@@ -273,12 +274,8 @@ fn pose_of(q: &Params) -> GearPose {
 }
 
 /// Camera-from-gear rotation and translation at `q`.
-fn cam_from_gear(cam_from_nav: &DMat3, q: &Params) -> (DMat3, DVec3) {
-    let p = pose_of(q);
-    (
-        *cam_from_nav * p.nav_from_gear(),
-        *cam_from_nav * p.position_mm,
-    )
+fn cam_from_gear(cam_from_nav: &CamFromNav, q: &Params) -> CamFromGear {
+    *cam_from_nav * pose_of(q).transform()
 }
 
 /// Scratch buffers of a fit, kept between frames.
@@ -349,13 +346,13 @@ fn outside_distance(poly: &[DVec2], p: DVec2) -> f64 {
 fn outline_samples(
     camera: &Camera,
     gear: &GearGeometry,
-    cam_from_nav: &DMat3,
+    cam_from_nav: &CamFromNav,
     q: &Params,
     spacing_px: f64,
     occluders: &[Occluder],
     s: &mut FitScratch,
 ) -> Result<()> {
-    let (rot, t) = cam_from_gear(cam_from_nav, q);
+    let cam_from_gear = cam_from_gear(cam_from_nav, q);
     let half = 0.5 * gear.tire_width_mm;
     let r = gear.tire_radius_mm;
     let centres = gear.tire_centres();
@@ -369,7 +366,7 @@ fn outline_samples(
         s.rim.clear();
         for side in 0..2 {
             for i in 0..RIM_POINTS {
-                let p = rot * rim_point(k, side, i as f64 * step) + t;
+                let p = cam_from_gear.point(rim_point(k, side, i as f64 * step));
                 s.rim.push(camera.project_cam(p)?);
             }
         }
@@ -411,7 +408,7 @@ fn outline_samples(
                 } else {
                     rim_point(k, si, ai as f64 * step).lerp(rim_point(k, sj, aj as f64 * step), f)
                 };
-                let px = camera.project_cam(rot * p_gear + t)?;
+                let px = camera.project_cam(cam_from_gear.point(p_gear))?;
                 if px.x < 2.0 || px.y < 2.0 || px.x > w - 2.0 || px.y > h - 2.0 {
                     continue;
                 }
@@ -579,13 +576,13 @@ const H: [f64; 6] = [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3];
 fn measure(
     frame: &Frame<'_>,
     camera: &Camera,
-    cam_from_nav: &DMat3,
+    cam_from_nav: &CamFromNav,
     q: &Params,
     (search, min_contrast): (f64, f64),
     s: &mut FitScratch,
     rows: &mut Vec<(Option<f64>, [f64; 6])>,
 ) -> Result<()> {
-    let perturbed: [(DMat3, DVec3); 6] = std::array::from_fn(|j| {
+    let perturbed: [CamFromGear; 6] = std::array::from_fn(|j| {
         let mut qj = *q;
         qj[j] += H[j];
         cam_from_gear(cam_from_nav, &qj)
@@ -603,8 +600,8 @@ fn measure(
             &mut s.strayed,
         );
         let mut jac = [0.0; 6];
-        for (j, (rot, t)) in perturbed.iter().enumerate() {
-            let pj = camera.project_cam(*rot * smp.p_gear + *t)?;
+        for (j, cam_from_gear) in perturbed.iter().enumerate() {
+            let pj = camera.project_cam(cam_from_gear.point(smp.p_gear))?;
             jac[j] = smp.normal.dot(pj - smp.px) / H[j];
         }
         rows.push((found.map(|d| -d), jac));
@@ -633,7 +630,7 @@ pub fn read_region(
         return Err(Error::NonFinite("the starting pose"));
     }
     let mut s = FitScratch::default();
-    let cam_from_nav = camera.cam_from_nav();
+    let cam_from_nav = camera.cam_from_nav_transform();
     outline_samples(
         camera,
         gear,
@@ -671,7 +668,7 @@ pub fn fit(
     if !start.is_finite() {
         return Err(Error::NonFinite("the starting pose"));
     }
-    let cam_from_nav = camera.cam_from_nav();
+    let cam_from_nav = camera.cam_from_nav_transform();
     let mut q = params(start);
     let mut search = opts.search_px.max(2.0);
     s.strayed = false;
