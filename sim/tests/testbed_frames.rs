@@ -779,10 +779,9 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         let depth = grey(&sd.join(format!("depth/{k:06}.png"))).into_luma16();
         let mask = grey(&sd.join(format!("mask/{k:06}_000000.png"))).into_luma8();
         let visib = grey(&sd.join(format!("mask_visib/{k:06}_000000.png"))).into_luma8();
-        // mask_visib and mask are the label passes, rendered again here.
-        let (vis_pass, all_pass) =
-            sim::dataset::frame_label_passes(&s, &opts, k).expect("label passes");
-        for (m, pass) in [(&visib, &vis_pass), (&mask, &all_pass)] {
+        // mask_visib and mask are the label passes, rendered again here, whole.
+        let passes = sim::dataset::frame_label_passes(&s, &opts, k, false).expect("label passes");
+        for (m, pass) in [(&visib, &passes.visible), (&mask, &passes.unoccluded)] {
             for (a, b) in m.pixels().zip(pass.pixels()) {
                 assert_eq!(a[0] == 255, tire_id_of(b).is_some(), "frame {k}");
                 assert!(a[0] == 0 || a[0] == 255);
@@ -874,6 +873,68 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
     assert_eq!(cat["kpt_oks_sigmas"].as_array().expect("sigmas").len(), 7);
 }
 
+/// The label passes drawn only inside the tires' region (as `docksim dataset` draws them,
+/// to save the rest of the frame) are the whole passes pixel for pixel: over random draws
+/// (gear poses, a chaser raised in front, distractors), with and without a lens
+/// distortion, and with the gear crossing the image's edge.
+#[test]
+fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
+    let plain = scene("compound.json");
+    let mut distorted = plain.clone();
+    distorted.camera.distortion = Distortion {
+        k1: -0.25,
+        k2: 0.05,
+        p1: 0.001,
+        p2: -0.0015,
+        k3: 0.0,
+    };
+    let mut cut = plain.clone();
+    cut.camera.cx_px += 450.0;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = sim::dataset::DatasetOptions {
+        frames: 6,
+        seed: 23,
+        out: dir.path().join("unused"),
+        randomize_lighting: true,
+        randomize_noise: false,
+        occluded_fraction: 0.5,
+        progress: Default::default(),
+        split: "train_pbr".into(),
+        domain: sim::dataset::DomainRandomization {
+            materials: true,
+            backdrop: true,
+            distractors: 8,
+        },
+    };
+    let mut cropped_area = Vec::new();
+    for (name, s) in [("plain", &plain), ("distorted", &distorted), ("cut", &cut)] {
+        for k in 0..opts.frames {
+            let whole = sim::dataset::frame_label_passes(s, &opts, k, false).expect("whole");
+            let part = sim::dataset::frame_label_passes(s, &opts, k, true).expect("cropped");
+            let tires = whole
+                .unoccluded
+                .pixels()
+                .filter(|p| tire_id_of(p).is_some());
+            assert!(
+                tires.count() > 1000,
+                "{name} frame {k}: the tires are in view"
+            );
+            assert!(
+                part.visible == whole.visible && part.unoccluded == whole.unoccluded,
+                "{name} frame {k}: the passes drawn in {:?} differ from the whole ones",
+                part.region
+            );
+            let r = part.region.expect("a region");
+            cropped_area.push(r.area() as f64 / f64::from(1280 * 1024));
+        }
+    }
+    // The region is a part of the frame, not all of it.
+    assert!(
+        cropped_area.iter().all(|&a| a < 0.6),
+        "regions' shares of the frame: {cropped_area:?}"
+    );
+}
+
 /// Issue 13: a gear crossing the image edge is counted as BOP's `calc_gt_info` counts it,
 /// on an enlarged canvas: the same silhouette as in a camera that sees it whole, an
 /// unclipped `bbox_obj`, and a visible fraction below 1.
@@ -902,6 +963,7 @@ fn truncated_gear_follows_bop_gt_info() {
             &tb.gear_pose(),
             &vis,
             &all,
+            None,
             &solids,
             false,
         );

@@ -173,10 +173,25 @@ impl FrameSource {
         view: &View,
         occluders: bool,
     ) -> Result<RgbaImage, RenderError> {
+        self.label_pass_in(testbed, view, occluders, None)
+    }
+
+    /// As [`Self::label_pass`], drawing only `region` of the pinhole image (see
+    /// [`Renderer::render_in`]; `None`: all of it). Given a region from
+    /// [`docksim_render::raycast::tire_region`] of the pass's solids, which holds every
+    /// tire pixel, the pass is [`Self::label_pass`]'s pixel for pixel: nothing but the
+    /// tires is drawn in a colour other than the black background.
+    pub fn label_pass_in(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        occluders: bool,
+        region: Option<controller::vision::PixelRect>,
+    ) -> Result<RgbaImage, RenderError> {
         let draw = self
             .renderer
             .testbed_id_draw_list(testbed, view, occluders, &self.props)?;
-        let img = self.renderer.render(&view.intrinsics, &draw)?;
+        let img = self.renderer.render_in(&view.intrinsics, &draw, region)?;
         self.processor.distort_labels_owned(img, &self.camera)
     }
 

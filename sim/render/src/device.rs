@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use bytemuck::{Pod, Zeroable};
 use controller::camera::Camera;
+use controller::vision::PixelRect;
 use glam::DVec3;
 use image::RgbaImage;
 
@@ -546,6 +547,19 @@ impl Renderer {
     /// Renders `draw` as `camera` sees it (its intrinsics; no distortion) and reads the
     /// frame back.
     pub fn render(&mut self, camera: &Camera, draw: &DrawList) -> Result<RgbaImage, RenderError> {
+        self.render_in(camera, draw, None)
+    }
+
+    /// As [`Self::render`], drawing and reading back only `region`'s pixels (a scissor
+    /// rectangle; `None`: the whole frame): inside it the pixels are exactly
+    /// [`Self::render`]'s, outside it the background colour. A region of no pixels draws
+    /// nothing.
+    pub fn render_in(
+        &mut self,
+        camera: &Camera,
+        draw: &DrawList,
+        region: Option<PixelRect>,
+    ) -> Result<RgbaImage, RenderError> {
         if (camera.width_px, camera.height_px) != (self.width, self.height) {
             return Err(RenderError::SizeMismatch {
                 camera_w: camera.width_px,
@@ -670,7 +684,22 @@ impl Renderer {
             });
             pass.set_bind_group(0, &self.bind_group, &[]);
             let mut bound_textured = None;
-            for (k, inst) in draw.instances.iter().enumerate() {
+            let mut instances = draw.instances.iter().enumerate();
+            if let Some(r) = region {
+                let x0 = r.x0.min(self.width);
+                let y0 = r.y0.min(self.height);
+                let (w, h) = (
+                    r.x1.min(self.width).saturating_sub(x0),
+                    r.y1.min(self.height).saturating_sub(y0),
+                );
+                if w == 0 || h == 0 {
+                    // Nothing to draw.
+                    instances.by_ref().for_each(drop);
+                } else {
+                    pass.set_scissor_rect(x0, y0, w, h);
+                }
+            }
+            for (k, inst) in instances {
                 let textured = inst.pattern.kind != PatternKind::None;
                 if bound_textured != Some(textured) {
                     pass.set_pipeline(if textured {
@@ -694,11 +723,16 @@ impl Renderer {
                 pass.draw_indexed(0..mesh.count, 0, 0..1);
             }
         }
-        self.readback.read(
+        let bg = draw
+            .background
+            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
+        self.readback.read_in(
             &self.device,
             &self.queue,
             encoder,
             &self.color,
+            region,
+            [bg[0], bg[1], bg[2], 255],
             READBACK_TIMEOUT,
         )
     }

@@ -6,6 +6,8 @@
 //! (x, y) the pixel's undistorted normalized coordinates, so the ray parameter of a hit
 //! is its depth z (BOP's depth: the z coordinate, not the range).
 
+use controller::camera::Camera;
+use controller::vision::PixelRect;
 use glam::{DMat3, DMat4, DVec3};
 
 /// The unit shape of a [`Solid`].
@@ -130,6 +132,54 @@ impl Solid {
         }
         (lo <= hi && lo > 0.0 && lo.is_finite()).then_some(lo)
     }
+}
+
+/// Rim samples per tire in [`tire_region`].
+const RIM_SAMPLES: u32 = 128;
+
+/// The pixels of `camera`'s pinhole image (its intrinsics, no lens distortion: what the
+/// renderer draws) where a tire among `solids` can be drawn: the box of the projections
+/// of the tires' rims (a cylinder's silhouette is the hull of its two rims), grown by
+/// 3 px and 0.2 % of its size (the rim's samples are a polygon inside the projected
+/// circle, which bulges past a chord by far less than that), clipped to the image. A rectangle
+/// of no pixels when no tire is in view; `None` (the whole frame) when a tire reaches
+/// within the near plane `near_mm` or a projection is not finite.
+pub fn tire_region(solids: &[Solid], camera: &Camera, near_mm: f64) -> Option<PixelRect> {
+    let (w, h) = (camera.width_px, camera.height_px);
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for s in solids.iter().filter(|s| s.tire.is_some()) {
+        for i in 0..RIM_SAMPLES {
+            let (sn, cs) =
+                (std::f64::consts::TAU * f64::from(i) / f64::from(RIM_SAMPLES)).sin_cos();
+            for y in [-0.5, 0.5] {
+                let p = s.model.transform_point3(DVec3::new(cs, y, sn));
+                if !(p.is_finite() && p.z >= near_mm) {
+                    return None;
+                }
+                let u = camera.fx_px * p.x / p.z + camera.cx_px;
+                let v = camera.fy_px * p.y / p.z + camera.cy_px;
+                if !(u.is_finite() && v.is_finite()) {
+                    return None;
+                }
+                lo = [lo[0].min(u), lo[1].min(v)];
+                hi = [hi[0].max(u), hi[1].max(v)];
+            }
+        }
+    }
+    let none = PixelRect {
+        x0: 0,
+        y0: 0,
+        x1: 0,
+        y1: 0,
+    };
+    if lo[0] > hi[0] {
+        return Some(none);
+    }
+    let margin = 3.0 + 0.002 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    // The box is in continuous coordinates (pixel centres at +0.5): pixel x holds
+    // x..x + 1.
+    Some(PixelRect::around(lo, hi, margin, w, h).unwrap_or(none))
 }
 
 /// The nearest hit of the ray along `dir` among `solids`: (depth mm, the solid's tire).

@@ -8,6 +8,7 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use controller::vision::PixelRect;
 use image::RgbaImage;
 
 use super::error::RenderError;
@@ -22,7 +23,6 @@ pub struct Readback {
     buffer: wgpu::Buffer,
     width: u32,
     height: u32,
-    padded_row: u32,
 }
 
 /// Row pitch of a copy of `width` RGBA8 texels: the unpadded bytes rounded up to
@@ -47,7 +47,6 @@ impl Readback {
             buffer,
             width,
             height,
-            padded_row,
         }
     }
 
@@ -57,33 +56,91 @@ impl Readback {
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        mut encoder: wgpu::CommandEncoder,
+        encoder: wgpu::CommandEncoder,
         texture: &wgpu::Texture,
         timeout: Duration,
     ) -> Result<RgbaImage, RenderError> {
+        self.read_in(device, queue, encoder, texture, None, [0; 4], timeout)
+    }
+
+    /// As [`Self::read`], copying only `region`'s texels (`None`: all; a rectangle
+    /// reaching past the texture is clipped to it): the image is the texture's size,
+    /// `fill` outside the region.
+    #[allow(clippy::too_many_arguments)]
+    pub fn read_in(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        mut encoder: wgpu::CommandEncoder,
+        texture: &wgpu::Texture,
+        region: Option<PixelRect>,
+        fill: [u8; 4],
+        timeout: Duration,
+    ) -> Result<RgbaImage, RenderError> {
+        let r = match region {
+            None => PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: self.width,
+                y1: self.height,
+            },
+            Some(r) => PixelRect {
+                x0: r.x0.min(self.width),
+                y0: r.y0.min(self.height),
+                x1: r.x1.min(self.width),
+                y1: r.y1.min(self.height),
+            },
+        };
+        let (rw, rh) = (r.x1.saturating_sub(r.x0), r.y1.saturating_sub(r.y0));
+        let whole = (rw, rh) == (self.width, self.height);
+        let fill_image = || {
+            let mut img = RgbaImage::new(self.width, self.height);
+            if fill != [0; 4] {
+                for p in img.pixels_mut() {
+                    p.0 = fill;
+                }
+            }
+            img
+        };
+        if rw == 0 || rh == 0 {
+            // Nothing to copy; the work already in `encoder` still runs.
+            let index = queue.submit(Some(encoder.finish()));
+            device
+                .poll(wgpu::PollType::Wait {
+                    submission_index: Some(index),
+                    timeout: Some(timeout),
+                })
+                .map_err(|e| RenderError::Poll(e.to_string()))?;
+            return Ok(fill_image());
+        }
+        let padded_row = padded_bytes_per_row(rw);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture,
                 mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
+                origin: wgpu::Origin3d {
+                    x: r.x0,
+                    y: r.y0,
+                    z: 0,
+                },
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
                 buffer: &self.buffer,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
+                    bytes_per_row: Some(padded_row),
+                    rows_per_image: Some(rh),
                 },
             },
             wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
+                width: rw,
+                height: rh,
                 depth_or_array_layers: 1,
             },
         );
         let index = queue.submit(Some(encoder.finish()));
-        let slice = self.buffer.slice(..);
+        let slice = self.buffer.slice(..u64::from(padded_row) * u64::from(rh));
         let (tx, rx) = mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             // The receiver may be gone after a timeout; nothing to do then.
@@ -112,21 +169,31 @@ impl Readback {
                 Err(e) => return Err(RenderError::Poll(e.to_string())),
             }
         }
-        let row = (self.width * BYTES_PER_TEXEL) as usize;
-        let mut pixels = Vec::with_capacity(row * self.height as usize);
+        let row = (rw * BYTES_PER_TEXEL) as usize;
         let copied = match slice.get_mapped_range() {
-            Ok(mapped) => {
-                for r in mapped.chunks_exact(self.padded_row as usize) {
-                    pixels.extend_from_slice(&r[..row]);
+            Ok(mapped) if whole => {
+                let mut pixels = Vec::with_capacity(row * rh as usize);
+                for src in mapped.chunks_exact(padded_row as usize) {
+                    pixels.extend_from_slice(&src[..row]);
                 }
-                Ok(())
+                RgbaImage::from_raw(self.width, self.height, pixels)
+                    .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()))
+            }
+            Ok(mapped) => {
+                let mut img = fill_image();
+                let stride = (self.width * BYTES_PER_TEXEL) as usize;
+                let at = (r.x0 * BYTES_PER_TEXEL) as usize;
+                let out: &mut [u8] = &mut img;
+                for (y, src) in mapped.chunks_exact(padded_row as usize).enumerate() {
+                    let o = (r.y0 as usize + y) * stride + at;
+                    out[o..o + row].copy_from_slice(&src[..row]);
+                }
+                Ok(img)
             }
             Err(e) => Err(RenderError::Map(e.to_string())),
         };
         self.buffer.unmap();
-        copied?;
-        RgbaImage::from_raw(self.width, self.height, pixels)
-            .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()))
+        copied
     }
 }
 

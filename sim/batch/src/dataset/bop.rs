@@ -7,10 +7,11 @@ use std::path::Path;
 
 use controller::camera::Camera;
 use controller::gear::GearGeometry;
+use controller::vision::PixelRect;
 use glam::DVec3;
 use serde_json::{Value, json};
 
-use super::coco::{coco_category, coco_rle};
+use super::coco::{coco_category, coco_rle_within};
 use super::manifest::frame_file;
 use super::{
     DEPTH_SCALE, DatasetError, DatasetManifest, DatasetOptions, FrameLabels, GEAR_OBJ_ID,
@@ -46,6 +47,17 @@ pub fn cam_dist_opencv(camera: &Camera) -> [f64; 5] {
     [d.k1, d.k2, d.p1, d.p2, d.k3]
 }
 
+/// The COCO box of the visible pixels as a rectangle: every visible pixel lies inside.
+fn visible_box(l: &FrameLabels) -> Option<PixelRect> {
+    let [x, y, w, h] = l.coco_bbox;
+    (x >= 0 && y >= 0 && w >= 0 && h >= 0).then(|| PixelRect {
+        x0: x as u32,
+        y0: y as u32,
+        x1: (x + w) as u32,
+        y1: (y + h) as u32,
+    })
+}
+
 /// Frame `k`'s line of `labels.jsonl`: everything the BOP and COCO files say about it,
 /// under the keys `scene_camera`, `scene_gt`, `scene_gt_info` (BOP, frame key `k`),
 /// `coco_image` and `coco_annotation` (COCO; `null` when no tire pixel is seen), and
@@ -74,7 +86,12 @@ pub fn frame_labels_json(
             "num_keypoints": l.keypoints.iter().filter(|p| p.2 > 0).count(),
             "bbox": l.coco_bbox,
             "area": visib,
-            "segmentation": coco_rle(|i| visible_ids[i].is_some(), cam.width_px, cam.height_px),
+            "segmentation": coco_rle_within(
+                |i| visible_ids[i].is_some(),
+                cam.width_px,
+                cam.height_px,
+                visible_box(l),
+            ),
             "iscrowd": 0,
             "gear_pose_o1": {
                 "x_mm": l.gear.position_mm.x, "y_mm": l.gear.position_mm.y,

@@ -1,6 +1,7 @@
 //! COCO: a mask's RLE (pycocotools' uncompressed form) and the gear's keypoint category
 //! (OKS sigmas, flip pairs).
 
+use controller::vision::PixelRect;
 use serde_json::{Value, json};
 
 use super::KEYPOINT_NAMES;
@@ -9,15 +10,28 @@ use super::KEYPOINT_NAMES;
 /// column-major (Fortran) order, starting with a run of zeros (0 when the first pixel is
 /// set); `{"counts": [...], "size": [h, w]}`.
 pub fn coco_rle(mask: impl Fn(usize) -> bool, w: u32, h: u32) -> Value {
+    coco_rle_within(mask, w, h, None)
+}
+
+/// [`coco_rle`] of a mask whose set pixels all lie inside `within` (`None`: anywhere),
+/// reading only that rectangle's pixels.
+pub fn coco_rle_within(
+    mask: impl Fn(usize) -> bool,
+    w: u32,
+    h: u32,
+    within: Option<PixelRect>,
+) -> Value {
+    let r = within.map_or((0, 0, w, h), |r| (r.x0, r.y0, r.x1.min(w), r.y1.min(h)));
+    let (sx0, sy0, sx1, sy1) = (r.0 as usize, r.1 as usize, r.2 as usize, r.3 as usize);
     let (w, h) = (w as usize, h as usize);
     // The mask's box: the columns and rows outside it are zeros, counted without being
     // read (a frame's mask is a few per cent of it).
     let mut rows = None::<(usize, usize)>;
     let mut cols = None::<(usize, usize)>;
-    for y in 0..h {
+    for y in sy0..sy1 {
         let row = y * w;
-        if let Some(x0) = (0..w).find(|&x| mask(row + x)) {
-            let x1 = (x0..w).rev().find(|&x| mask(row + x)).unwrap_or(x0);
+        if let Some(x0) = (sx0..sx1).find(|&x| mask(row + x)) {
+            let x1 = (x0..sx1).rev().find(|&x| mask(row + x)).unwrap_or(x0);
             rows = Some(rows.map_or((y, y), |(a, _)| (a, y)));
             cols = Some(cols.map_or((x0, x1), |(a, b)| (a.min(x0), b.max(x1))));
         }

@@ -10,6 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use controller::gear::GearPose;
+use controller::vision::PixelRect;
 use glam::DMat3;
 use image::RgbaImage;
 use serde_json::Value;
@@ -22,20 +23,34 @@ use super::readme::dataset_readme;
 use super::{
     DatasetError, DatasetManifest, DatasetOptions, DatasetSummary, FolderError, LABEL_LINES,
     MANIFEST, MAX_DISTRACTORS, MAX_FRAMES, RENDER_VERSION, depth_image, encode_png,
-    frame_labels_json, label_frame, tire_ids, write_atomic, write_err,
+    frame_labels_json, label_frame, tire_ids_in, write_atomic, write_err,
 };
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::View;
-use crate::render::raycast::Solid;
+use crate::render::device::NEAR_MM;
+use crate::render::raycast::{Solid, tire_region};
 use crate::scene::Scene;
 
-/// Frame `k`'s two label passes (visible, unoccluded) as `generate` renders them, for
-/// checking a dataset's masks.
+/// A frame's two label passes, as [`frame_label_passes`] draws them.
+#[derive(Debug, Clone)]
+pub struct LabelPasses {
+    /// With the other bodies (they hide the tires): `mask_visib`.
+    pub visible: RgbaImage,
+    /// The tires alone: `mask`.
+    pub unoccluded: RgbaImage,
+    /// The pinhole image's rectangle they were drawn in (`None`: whole).
+    pub region: Option<PixelRect>,
+}
+
+/// Frame `k`'s two label passes, for checking a dataset's masks: drawn whole (`cropped`
+/// false), or as `generate` draws them, only inside the tires' region ([`tire_region`];
+/// `cropped` true), which must give the same images.
 pub fn frame_label_passes(
     scene: &Scene,
     opts: &DatasetOptions,
     k: u32,
-) -> Result<(RgbaImage, RgbaImage), DatasetError> {
+    cropped: bool,
+) -> Result<LabelPasses, DatasetError> {
     let mut source = FrameSource::new(scene, ViewKind::Camera)?;
     let view = View::camera(&scene.camera);
     let d = draw_frame(scene, opts, k);
@@ -45,10 +60,13 @@ pub fn frame_label_passes(
         d.chaser_o3
             .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
     )?;
-    Ok((
-        source.label_pass(&tb, &view, true)?,
-        source.label_pass(&tb, &view, false)?,
-    ))
+    let solids = source.solids(&tb, &view)?;
+    let region = tire_region(&solids, &view.intrinsics, NEAR_MM).filter(|_| cropped);
+    Ok(LabelPasses {
+        visible: source.label_pass_in(&tb, &view, true, region)?,
+        unoccluded: source.label_pass_in(&tb, &view, false, region)?,
+        region,
+    })
 }
 
 /// What the render thread hands a frame's worker: the rendered frame, its two label
@@ -59,6 +77,8 @@ struct RenderedFrame {
     visible_pass: RgbaImage,
     unoccluded_pass: RgbaImage,
     solids: Vec<Solid>,
+    /// A rectangle of the label passes holding every tire pixel (`None`: anywhere).
+    region: Option<PixelRect>,
     gear: GearPose,
     occluder: bool,
     render_meta: Value,
@@ -124,18 +144,19 @@ fn label_rendered(
     split: &str,
     f: RenderedFrame,
 ) -> Result<(FrameImages, String), serde_json::Error> {
-    let visible = tire_ids(&f.visible_pass);
-    let unoccluded = tire_ids(&f.unoccluded_pass);
+    let visible = tire_ids_in(&f.visible_pass, f.region);
+    let unoccluded = tire_ids_in(&f.unoccluded_pass, f.region);
     let l = label_frame(
         &scene.camera,
         &scene.gear,
         &f.gear,
         &visible,
         &unoccluded,
+        f.region,
         &f.solids,
         f.occluder,
     );
-    let depth = depth_image(&scene.camera, &f.solids, &visible, &unoccluded);
+    let depth = depth_image(&scene.camera, &f.solids, &visible, &unoccluded, f.region);
     let mut v = frame_labels_json(&scene.camera, split, f.k, &l, &visible);
     v["scene_camera"]["docksim_render"] = f.render_meta;
     let mut line = serde_json::to_string(&v)?;
@@ -409,9 +430,13 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 effects.pixel_sigma += d.pixel_sigma;
                 source.set_effects(effects);
                 let rgb = source.frame(&tb, d.noise_seed)?;
-                let visible_pass = source.label_pass(&tb, &view, true)?;
-                let unoccluded_pass = source.label_pass(&tb, &view, false)?;
                 let solids = source.solids(&tb, &view)?;
+                let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
+                let visible_pass = source.label_pass_in(&tb, &view, true, region)?;
+                let unoccluded_pass = source.label_pass_in(&tb, &view, false, region)?;
+                // The region is the pinhole image's: through a lens distortion the
+                // label passes' tire pixels move, so the labels read them all.
+                let region = region.filter(|_| scene.camera.distortion.is_none());
                 let render_s = t0.elapsed().as_secs_f64();
                 frame_ms.push(render_s * 1e3);
                 let frame = RenderedFrame {
@@ -420,6 +445,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                     visible_pass,
                     unoccluded_pass,
                     solids,
+                    region,
                     gear: tb.gear_pose(),
                     occluder: d.chaser_o3.is_some(),
                     render_meta: d.meta(&base_effects),

@@ -4,6 +4,7 @@
 
 use controller::camera::Camera;
 use controller::gear::{GearGeometry, GearPose, TireId};
+use controller::vision::PixelRect;
 use glam::{DVec2, DVec3};
 use image::RgbaImage;
 
@@ -68,28 +69,75 @@ fn bop_box(e: Extent) -> [i64; 4] {
 /// A label pass as per-pixel tire ids (row-major; `None`: no tire, or an anti-aliased
 /// edge pixel).
 pub fn tire_ids(img: &RgbaImage) -> Vec<Option<u8>> {
+    tire_ids_in(img, None)
+}
+
+/// [`tire_ids`], reading only `region`'s pixels (`None`: all): every pixel outside it is
+/// `None`. Exactly [`tire_ids`] when the region holds every tire pixel of `img`.
+pub fn tire_ids_in(img: &RgbaImage, region: Option<PixelRect>) -> Vec<Option<u8>> {
     // `tire_id_of` of each red level with green and blue 0, looked up.
     let by_red: [Option<u8>; 256] =
         std::array::from_fn(|r| tire_id_of(&image::Rgba([r as u8, 0, 0, 255])).map(|k| k as u8));
-    img.as_raw()
-        .chunks_exact(4)
-        .map(|p| {
-            if p[1] | p[2] == 0 {
-                by_red[usize::from(p[0])]
-            } else {
-                None
-            }
-        })
-        .collect()
+    let id = |p: &[u8]| {
+        if p[1] | p[2] == 0 {
+            by_red[usize::from(p[0])]
+        } else {
+            None
+        }
+    };
+    let (w, h) = img.dimensions();
+    let r = clip(region, w, h);
+    if r.x0 == 0 && r.y0 == 0 && r.x1 == w && r.y1 == h {
+        return img.as_raw().chunks_exact(4).map(id).collect();
+    }
+    let (w, raw) = (w as usize, img.as_raw());
+    let mut out = vec![None; w * h as usize];
+    for y in r.y0 as usize..r.y1 as usize {
+        let (a, b) = (y * w + r.x0 as usize, y * w + r.x1 as usize);
+        for (o, p) in out[a..b].iter_mut().zip(raw[4 * a..4 * b].chunks_exact(4)) {
+            *o = id(p);
+        }
+    }
+    out
 }
 
-/// Counts and extent of tire pixels in a label pass's ids.
-fn count_tires(ids: &[Option<u8>], w: u32) -> ([u64; 4], Extent) {
+/// `region` clipped to a `w × h` image (`None`: the whole image).
+fn clip(region: Option<PixelRect>, w: u32, h: u32) -> PixelRect {
+    match region {
+        None => PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        },
+        Some(r) => {
+            let (x1, y1) = (r.x1.min(w), r.y1.min(h));
+            PixelRect {
+                x0: r.x0.min(x1),
+                y0: r.y0.min(y1),
+                x1,
+                y1,
+            }
+        }
+    }
+}
+
+/// The pixel indices of `region` (clipped to `w × h`; `None`: all), row by row.
+fn region_indices(region: Option<PixelRect>, w: u32, h: u32) -> impl Iterator<Item = usize> {
+    let r = clip(region, w, h);
+    let w = w as usize;
+    (r.y0 as usize..r.y1 as usize)
+        .flat_map(move |y| (y * w + r.x0 as usize)..(y * w + r.x1 as usize))
+}
+
+/// Counts and extent of tire pixels in a label pass's ids, all of them inside `region`.
+fn count_tires(ids: &[Option<u8>], w: u32, region: Option<PixelRect>) -> ([u64; 4], Extent) {
+    let h = (ids.len() / w.max(1) as usize) as u32;
     let mut n = [0u64; 4];
     let mut e = None;
-    for (i, id) in ids.iter().enumerate() {
-        if let Some(k) = id {
-            n[usize::from(*k)] += 1;
+    for i in region_indices(region, w, h) {
+        if let Some(k) = ids[i] {
+            n[usize::from(k)] += 1;
             e = extend(e, (i % w as usize) as i64, (i / w as usize) as i64);
         }
     }
@@ -160,7 +208,8 @@ fn outside_silhouette(camera: &Camera, solids: &[Solid], inside: Extent) -> (u64
 }
 
 /// The frame's labels from the testbed's true gear pose, the two label passes' tire ids
-/// and the pass's solids (for the silhouette outside the image).
+/// (every tire pixel of both inside `region`; `None`: anywhere) and the pass's solids
+/// (for the silhouette outside the image).
 #[allow(clippy::too_many_arguments)]
 pub fn label_frame(
     camera: &Camera,
@@ -168,6 +217,7 @@ pub fn label_frame(
     pose: &GearPose,
     visible_ids: &[Option<u8>],
     unoccluded_ids: &[Option<u8>],
+    region: Option<PixelRect>,
     solids: &[Solid],
     occluder: bool,
 ) -> FrameLabels {
@@ -175,8 +225,8 @@ pub fn label_frame(
     let r = n2c * pose.nav_from_gear();
     let t = n2c * pose.position_mm;
     let (w, h) = (camera.width_px, camera.height_px);
-    let (px_visib, visib_extent) = count_tires(visible_ids, w);
-    let (px_all, all_extent) = count_tires(unoccluded_ids, w);
+    let (px_visib, visib_extent) = count_tires(visible_ids, w, region);
+    let (px_all, all_extent) = count_tires(unoccluded_ids, w, region);
     let (px_outside, outside_extent) = outside_silhouette(camera, solids, all_extent);
     let seen_any = px_visib.iter().sum::<u64>() > 0;
     let inside = |p: DVec2| {
@@ -267,12 +317,14 @@ pub const DEPTH_SCALE: f64 = 0.1;
 /// pixel of the gear's unoccluded silhouette (`unoccluded_ids`), the depth of the nearest
 /// surface the ray through the pixel's centre meets (the tire where it is seen, the
 /// occluding body where one hides it), computed exactly from the label pass's solids;
-/// 0 elsewhere (and where a depth exceeds the 16-bit range).
+/// 0 elsewhere (and where a depth exceeds the 16-bit range). Every tire pixel of
+/// `unoccluded_ids` lies inside `region` (`None`: anywhere).
 pub fn depth_image(
     camera: &Camera,
     solids: &[Solid],
     visible_ids: &[Option<u8>],
     unoccluded_ids: &[Option<u8>],
+    region: Option<PixelRect>,
 ) -> Vec<u16> {
     let w = camera.width_px as usize;
     let tires: Vec<Solid> = solids
@@ -281,7 +333,9 @@ pub fn depth_image(
         .copied()
         .collect();
     let mut out = vec![0u16; unoccluded_ids.len()];
-    for (i, (all, vis)) in unoccluded_ids.iter().zip(visible_ids).enumerate() {
+    let h = (unoccluded_ids.len() / w.max(1)) as u32;
+    for i in region_indices(region, w as u32, h) {
+        let (all, vis) = (unoccluded_ids[i], visible_ids[i]);
         if all.is_none() {
             continue;
         }

@@ -3,8 +3,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::coco::coco_rle_every_pixel;
-use super::{coco_rle, tire_ids};
+use super::{coco_rle, coco_rle_within, tire_ids, tire_ids_in};
 use crate::render::testbed::tire_id_of;
+use controller::vision::PixelRect;
 
 #[test]
 fn tire_ids_are_tire_id_of_every_pixel() {
@@ -61,9 +62,67 @@ fn rle_within_the_box_equals_the_rle_of_every_pixel() {
         }
     }
     for m in &masks {
-        assert_eq!(
-            coco_rle(|i| m[i], w, h),
-            coco_rle_every_pixel(|i| m[i], w, h)
-        );
+        let every = coco_rle_every_pixel(|i| m[i], w, h);
+        assert_eq!(coco_rle(|i| m[i], w, h), every);
+        // Given any rectangle holding every set pixel: the box, and the box grown.
+        let set: Vec<(u32, u32)> = (0..n)
+            .filter(|&i| m[i])
+            .map(|i| ((i % w as usize) as u32, (i / w as usize) as u32))
+            .collect();
+        if let (Some(x0), Some(x1), Some(y0), Some(y1)) = (
+            set.iter().map(|p| p.0).min(),
+            set.iter().map(|p| p.0).max(),
+            set.iter().map(|p| p.1).min(),
+            set.iter().map(|p| p.1).max(),
+        ) {
+            for g in [0, 1, 5, 40] {
+                let r = PixelRect {
+                    x0: x0.saturating_sub(g),
+                    y0: y0.saturating_sub(g),
+                    x1: x1 + 1 + g,
+                    y1: y1 + 1 + g,
+                };
+                assert_eq!(coco_rle_within(|i| m[i], w, h, Some(r)), every, "{r:?}");
+            }
+        }
+    }
+}
+
+/// Tire ids read inside a rectangle holding every tire pixel are the ids of the whole
+/// image; outside it, nothing is read.
+#[test]
+fn tire_ids_in_a_region_holding_the_tires_are_the_whole_image_ids() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (w, h) = (64u32, 48u32);
+    let colour = |k: usize| {
+        let c = crate::render::testbed::tire_id_colour(k);
+        image::Rgba([(c[0] * 255.0).round() as u8, 0, 0, 255])
+    };
+    for _ in 0..30 {
+        let r = PixelRect {
+            x0: rng.random_range(0..w),
+            y0: rng.random_range(0..h),
+            x1: 0,
+            y1: 0,
+        };
+        let r = PixelRect {
+            x1: rng.random_range(r.x0 + 1..=w),
+            y1: rng.random_range(r.y0 + 1..=h),
+            ..r
+        };
+        let mut img = RgbaImage::from_pixel(w, h, image::Rgba([0, 0, 0, 255]));
+        let mut outside = img.clone();
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            let t = rng.random_range(0..6usize);
+            if r.contains(x as usize, y as usize) && t < 4 {
+                *p = colour(t);
+            } else if t < 4 {
+                outside.put_pixel(x, y, colour(t));
+            }
+        }
+        assert_eq!(tire_ids_in(&img, Some(r)), tire_ids(&img));
+        assert!(tire_ids(&img).iter().any(Option::is_some));
+        // Tires outside the region are not read.
+        assert!(tire_ids_in(&outside, Some(r)).iter().all(Option::is_none));
     }
 }
