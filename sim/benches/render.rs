@@ -87,6 +87,22 @@ fn testbed(c: &mut Criterion) {
     g.bench_function("label_pass_1280x1024", |b| {
         b.iter(|| black_box(source.label_pass(&tb, &view, true)).is_ok())
     });
+    // As `docksim dataset` draws it: only inside the tires' region.
+    let solids = match source.solids(&tb, &view) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let region =
+        sim::render::raycast::tire_region(&solids, &view.intrinsics, sim::render::device::NEAR_MM);
+    g.bench_function("label_pass_in_tire_region_1280x1024", |b| {
+        b.iter(|| black_box(source.label_pass_in(&tb, &view, true, region)).is_ok())
+    });
+    g.bench_function("label_pass_tires_alone_in_tire_region_1280x1024", |b| {
+        b.iter(|| black_box(source.label_pass_in(&tb, &view, false, region)).is_ok())
+    });
+    g.bench_function("solids", |b| {
+        b.iter(|| black_box(source.solids(&tb, &view)).is_ok())
+    });
     let rest = scene
         .target
         .as_ref()

@@ -48,12 +48,24 @@ impl Solid {
         let inv = a.inverse();
         let origin = -(inv * model.w_axis.truncate());
         // Every point of the unit shape is Σ u_i·column_i with |u_x|, |u_z| ≤ ½ (cube) or
-        // ≤ 1 (cylinder) and |u_y| ≤ ½: its distance from the centre is at most the sum.
+        // u_x² + u_z² ≤ 1 (cylinder) and |u_y| ≤ ½: its distance from the centre is at
+        // most the sum of the columns' lengths so weighted; when the columns are
+        // orthogonal (a rotation and a scale, as every model here), its square is at most
+        // Σ u_i²·|column_i|², the corner's (cube) or the rim's (cylinder).
         let (cx, cy, cz) = (a.x_axis.length(), a.y_axis.length(), a.z_axis.length());
-        let radius = match shape {
-            SolidShape::Cube => 0.5 * (cx + cy + cz),
-            SolidShape::Cylinder => cx + 0.5 * cy + cz,
-        } * (1.0 + 1e-9);
+        let orthogonal = [
+            (a.x_axis, a.y_axis, cx * cy),
+            (a.y_axis, a.z_axis, cy * cz),
+            (a.x_axis, a.z_axis, cx * cz),
+        ]
+        .iter()
+        .all(|(u, v, n)| u.dot(*v).abs() <= 1e-12 * n);
+        let radius = match (shape, orthogonal) {
+            (SolidShape::Cube, false) => 0.5 * (cx + cy + cz),
+            (SolidShape::Cylinder, false) => cx + 0.5 * cy + cz,
+            (SolidShape::Cube, true) => 0.5 * (cx * cx + cy * cy + cz * cz).sqrt(),
+            (SolidShape::Cylinder, true) => (cx.max(cz).powi(2) + 0.25 * cy * cy).sqrt(),
+        } * (1.0 + 1e-6);
         origin.is_finite().then_some(Self {
             shape,
             inv,
@@ -131,6 +143,72 @@ impl Solid {
             }
         }
         (lo <= hi && lo > 0.0 && lo.is_finite()).then_some(lo)
+    }
+}
+
+/// Solids with, for each, the directions (x, y, 1) whose rays can meet it: a box in x
+/// and y holding every line through the camera centre that meets the solid's bounding
+/// sphere (unbounded when the sphere reaches the camera's z = 0 plane). [`Self::nearest`]
+/// casts only against the solids whose box holds the ray and is [`nearest`] exactly: a
+/// ray outside a box misses the sphere, which [`Solid::hit`] tests first.
+#[derive(Debug, Clone)]
+pub struct Culled<'a> {
+    solids: &'a [Solid],
+    /// [x_lo, x_hi, y_lo, y_hi] per solid.
+    boxes: Vec<[f64; 4]>,
+}
+
+impl<'a> Culled<'a> {
+    /// The boxes of `solids`.
+    pub fn new(solids: &'a [Solid]) -> Self {
+        let boxes = solids
+            .iter()
+            .map(|s| {
+                let r2 = s.radius_sq;
+                let c = s.centre;
+                // Lines x = t·z (y free) meeting the disc of the sphere's shadow in the
+                // x-z plane: (c_x − t c_z)² ≤ r² (1 + t²); likewise in y.
+                let range = |a: f64| -> [f64; 2] {
+                    let den = c.z * c.z - r2;
+                    let disc = a * a + c.z * c.z - r2;
+                    if c.z <= 0.0 || den <= 0.0 || disc < 0.0 {
+                        return [f64::NEG_INFINITY, f64::INFINITY];
+                    }
+                    let (mid, half) = (a * c.z / den, r2.sqrt() * disc.sqrt() / den);
+                    let slack = 1e-9 * (1.0 + mid.abs() + half);
+                    [mid - half - slack, mid + half + slack]
+                };
+                let (x, y) = (range(c.x), range(c.y));
+                if [x, y].iter().flatten().all(|v| !v.is_nan()) {
+                    [x[0], x[1], y[0], y[1]]
+                } else {
+                    [
+                        f64::NEG_INFINITY,
+                        f64::INFINITY,
+                        f64::NEG_INFINITY,
+                        f64::INFINITY,
+                    ]
+                }
+            })
+            .collect();
+        Self { solids, boxes }
+    }
+
+    /// [`nearest`] among the solids for the ray along `dir` (z = 1).
+    pub fn nearest(&self, dir: DVec3) -> Option<(f64, Option<usize>)> {
+        let (x, y) = (dir.x / dir.z, dir.y / dir.z);
+        let mut best: Option<(f64, Option<usize>)> = None;
+        for (s, b) in self.solids.iter().zip(&self.boxes) {
+            if !(x >= b[0] && x <= b[1] && y >= b[2] && y <= b[3]) {
+                continue;
+            }
+            if let Some(z) = s.hit(dir)
+                && best.is_none_or(|(b, _)| z < b)
+            {
+                best = Some((z, s.tire));
+            }
+        }
+        best
     }
 }
 
@@ -238,6 +316,53 @@ mod tests {
         assert!(
             hits > 10_000,
             "{hits} hits: the test should meet the solids"
+        );
+    }
+
+    /// Casting only against the solids whose direction box holds the ray gives the
+    /// nearest hit of all, bit for bit: solids in front, beside, behind and around the
+    /// camera, rays across and beyond the view.
+    #[test]
+    fn culling_by_direction_boxes_changes_no_hit() {
+        let mut solids = Vec::new();
+        for k in 0..60u32 {
+            let f = f64::from(k);
+            let rot = glam::DQuat::from_euler(glam::EulerRot::ZYX, 0.7 * f, 0.3 * f, 0.11 * f);
+            let scale = DVec3::new(
+                5.0 + (f * 3.7) % 80.0,
+                3.0 + (f * 1.9) % 60.0,
+                4.0 + (f * 2.3) % 70.0,
+            );
+            // Some straddle or lie behind the camera's plane, one holds the camera.
+            let at = DVec3::new(
+                (f * 37.0) % 600.0 - 300.0,
+                (f * 23.0) % 500.0 - 250.0,
+                (f * 41.0) % 900.0 - 150.0,
+            );
+            let at = if k == 7 { DVec3::ZERO } else { at };
+            let m = DMat4::from_scale_rotation_translation(scale, rot, at);
+            let shape = if k % 2 == 0 {
+                SolidShape::Cube
+            } else {
+                SolidShape::Cylinder
+            };
+            solids.push(
+                Solid::new(shape, &m, (k % 5 == 0).then_some(k as usize % 4)).expect("solid"),
+            );
+        }
+        let culled = Culled::new(&solids);
+        let mut hits = 0;
+        for i in -60..=60 {
+            for j in -50..=50 {
+                let dir = DVec3::new(f64::from(i) * 0.021, f64::from(j) * 0.019, 1.0);
+                let all = nearest(&solids, dir);
+                assert_eq!(culled.nearest(dir), all, "ray {dir}");
+                hits += usize::from(all.is_some());
+            }
+        }
+        assert!(
+            hits > 2000,
+            "{hits} rays hit: the test should meet the solids"
         );
     }
 

@@ -117,20 +117,37 @@ struct FrameImages {
     depth: Vec<u16>,
     unoccluded: Vec<Option<u8>>,
     visible: Vec<Option<u8>>,
+    /// Every tire pixel of both id images lies inside (`None`: anywhere).
+    region: Option<PixelRect>,
 }
 
 impl FrameImages {
     /// The encoded files, in [`frame_paths`] order.
     fn encode(&self, w: u32, h: u32) -> Result<[Vec<u8>; 4], image::ImageError> {
-        let depth: Vec<u8> = self.depth.iter().flat_map(|d| d.to_ne_bytes()).collect();
+        let depth: &[u8] = bytemuck::cast_slice(&self.depth);
+        let r = self.region.unwrap_or(PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        });
+        let (x0, x1) = (r.x0.min(w) as usize, r.x1.min(w) as usize);
         let mask = |ids: &[Option<u8>]| -> Vec<u8> {
-            ids.iter()
-                .map(|id| if id.is_some() { 255 } else { 0 })
-                .collect()
+            let mut m = vec![0u8; ids.len()];
+            for y in r.y0.min(h) as usize..r.y1.min(h) as usize {
+                let row = y * w as usize;
+                for (o, id) in m[row + x0..row + x1]
+                    .iter_mut()
+                    .zip(&ids[row + x0..row + x1])
+                {
+                    *o = if id.is_some() { 255 } else { 0 };
+                }
+            }
+            m
         };
         Ok([
             encode_png(&self.rgb)?,
-            encode_grey_png(&depth, w, h, image::ExtendedColorType::L16)?,
+            encode_grey_png(depth, w, h, image::ExtendedColorType::L16)?,
             encode_grey_png(&mask(&self.unoccluded), w, h, image::ExtendedColorType::L8)?,
             encode_grey_png(&mask(&self.visible), w, h, image::ExtendedColorType::L8)?,
         ])
@@ -167,6 +184,7 @@ fn label_rendered(
             depth,
             unoccluded,
             visible,
+            region: f.region,
         },
         line,
     ))

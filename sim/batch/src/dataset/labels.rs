@@ -8,7 +8,7 @@ use controller::vision::PixelRect;
 use glam::{DVec2, DVec3};
 use image::RgbaImage;
 
-use crate::render::raycast::{Solid, nearest};
+use crate::render::raycast::{Culled, Solid, nearest};
 use crate::render::testbed::tire_id_of;
 
 /// One frame's labels.
@@ -332,6 +332,7 @@ pub fn depth_image(
         .filter(|s| s.tire.is_some())
         .copied()
         .collect();
+    let (tires, solids) = (Culled::new(&tires), Culled::new(solids));
     let mut out = vec![0u16; unoccluded_ids.len()];
     let h = (unoccluded_ids.len() / w.max(1)) as u32;
     for i in region_indices(region, w as u32, h) {
@@ -339,7 +340,7 @@ pub fn depth_image(
         if all.is_none() {
             continue;
         }
-        let list = if vis.is_some() { &tires } else { solids };
+        let list = if vis.is_some() { &tires } else { &solids };
         let (x, y) = ((i % w) as f64, (i / w) as f64);
         // The ray through the pixel's centre. The (distorted) label pixel shows the ideal
         // pinhole pixel that contains that ray's point, which MSAA counted covered when
@@ -349,7 +350,8 @@ pub fn depth_image(
         let Some(ray) = pixel_ray(camera, x + 0.5, y + 0.5) else {
             continue;
         };
-        let z = nearest(list, ray)
+        let z = list
+            .nearest(ray)
             .or_else(|| {
                 let (u, v) = (
                     (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
@@ -360,7 +362,7 @@ pub fn depth_image(
                     (v - camera.cy_px) / camera.fy_px,
                     1.0,
                 );
-                nearest(list, pinhole)
+                list.nearest(pinhole)
             })
             .map(|(z, _)| z);
         if let Some(z) = z {
