@@ -100,6 +100,10 @@ fn testbed(c: &mut Criterion) {
     g.bench_function("label_pass_tires_alone_in_tire_region_1280x1024", |b| {
         b.iter(|| black_box(source.label_pass_in(&tb, &view, false, region)).is_ok())
     });
+    // Both passes in one render pass, in the tires' region: what a dataset frame costs.
+    g.bench_function("label_pass_pair_in_tire_region_1280x1024", |b| {
+        b.iter(|| black_box(source.label_passes_in(&tb, &view, region)).is_ok())
+    });
     g.bench_function("solids", |b| {
         b.iter(|| black_box(source.solids(&tb, &view)).is_ok())
     });

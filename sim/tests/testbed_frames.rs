@@ -873,8 +873,9 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
     assert_eq!(cat["kpt_oks_sigmas"].as_array().expect("sigmas").len(), 7);
 }
 
-/// The label passes drawn only inside the tires' region (as `docksim dataset` draws them,
-/// to save the rest of the frame) are the whole passes pixel for pixel: over random draws
+/// The label passes drawn as `docksim dataset` draws them (both in one render pass, the
+/// tires first, and only inside the tires' region) are the whole passes, drawn one after
+/// the other, pixel for pixel: over random draws
 /// (gear poses, a chaser raised in front, distractors), with and without a lens
 /// distortion, and with the gear crossing the image's edge.
 #[test]

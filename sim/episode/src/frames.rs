@@ -195,6 +195,28 @@ impl FrameSource {
         self.processor.distort_labels_owned(img, &self.camera)
     }
 
+    /// Both label passes of [`Self::label_pass_in`] (with occluders, then without) drawn
+    /// in one render pass ([`Renderer::render_label_pair`]: the tires first), each
+    /// through the lens distortion.
+    pub fn label_passes_in(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        region: Option<controller::vision::PixelRect>,
+    ) -> Result<[RgbaImage; 2], RenderError> {
+        let (tires, others) = self
+            .renderer
+            .testbed_id_draw_lists(testbed, view, &self.props)?;
+        let [visible, unoccluded] =
+            self.renderer
+                .render_label_pair(&view.intrinsics, &tires, &others, region)?;
+        Ok([
+            self.processor.distort_labels_owned(visible, &self.camera)?,
+            self.processor
+                .distort_labels_owned(unoccluded, &self.camera)?,
+        ])
+    }
+
     /// The solids the label pass with occluders draws (see
     /// [`Renderer::testbed_solids`]), for exact CPU depth.
     pub fn solids(

@@ -149,6 +149,12 @@ pub struct Renderer {
     pipeline: wgpu::RenderPipeline,
     /// Instances with a procedural texture ([`Pattern`]).
     textured: wgpu::RenderPipeline,
+    /// Both label passes at once: a tire to both targets ...
+    ids_both: wgpu::RenderPipeline,
+    /// ... any other body to the first alone.
+    ids_first: wgpu::RenderPipeline,
+    /// The second target of [`Self::render_label_pair`], made on its first use.
+    second: Option<ColourTarget>,
     globals: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     color: wgpu::Texture,
@@ -164,6 +170,55 @@ pub struct Renderer {
     height: u32,
     /// Meshes made from a [`MeshKey`], once each.
     keyed: std::collections::HashMap<MeshKey, MeshId>,
+}
+
+/// A colour target (resolved from a multisampled one when MSAA is on) and its readback.
+#[derive(Debug)]
+struct ColourTarget {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    msaa_view: Option<wgpu::TextureView>,
+    readback: Readback,
+}
+
+impl ColourTarget {
+    fn new(device: &wgpu::Device, width: u32, height: u32, samples: u32) -> Self {
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("colour target"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: COLOR_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let msaa_view = (samples > 1).then(|| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some("multisampled colour target"),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: COLOR_FORMAT,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default())
+        });
+        Self {
+            view: texture.create_view(&Default::default()),
+            texture,
+            msaa_view,
+            readback: Readback::new(device, width, height),
+        }
+    }
 }
 
 fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
@@ -347,7 +402,14 @@ impl Renderer {
             2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4,
             7 => Float32x4, 8 => Float32x4
         ];
-        let make_pipeline = |vs: &str, fs: &str| {
+        let target = |write_mask| {
+            Some(wgpu::ColorTargetState {
+                format: COLOR_FORMAT,
+                blend: None,
+                write_mask,
+            })
+        };
+        let make_pipeline = |vs: &str, fs: &str, targets: &[Option<wgpu::ColorTargetState>]| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("docksim"),
                 layout: Some(&layout),
@@ -393,47 +455,32 @@ impl Renderer {
                     module: &shader,
                     entry_point: Some(fs),
                     compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
+                    targets,
                 }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let pipeline = make_pipeline("vs_plain", "fs_plain");
-        let textured = make_pipeline("vs_main", "fs_main");
+        let all = wgpu::ColorWrites::ALL;
+        let pipeline = make_pipeline("vs_plain", "fs_plain", &[target(all)]);
+        let textured = make_pipeline("vs_main", "fs_main", &[target(all)]);
+        let ids_both = make_pipeline("vs_plain", "fs_ids", &[target(all), target(all)]);
+        let ids_first = make_pipeline(
+            "vs_plain",
+            "fs_ids",
+            &[target(all), target(wgpu::ColorWrites::empty())],
+        );
         let size = wgpu::Extent3d {
             width,
             height,
             depth_or_array_layers: 1,
         };
-        let color = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("colour target"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: COLOR_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let msaa_view = (samples > 1).then(|| {
-            device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some("multisampled colour target"),
-                    size,
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: COLOR_FORMAT,
-                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                    view_formats: &[],
-                })
-                .create_view(&Default::default())
-        });
+        let ColourTarget {
+            texture: color,
+            view: color_view,
+            msaa_view,
+            readback,
+        } = ColourTarget::new(&device, width, height, samples);
         let depth = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("depth target"),
             size,
@@ -444,9 +491,7 @@ impl Renderer {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
             view_formats: &[],
         });
-        let color_view = color.create_view(&Default::default());
         let depth_view = depth.create_view(&Default::default());
-        let readback = Readback::new(&device, width, height);
         let instance_capacity = 16;
         let instances = Self::instance_buffer(&device, instance_capacity);
         Ok(Self {
@@ -455,6 +500,9 @@ impl Renderer {
             queue,
             pipeline,
             textured,
+            ids_both,
+            ids_first,
+            second: None,
             globals,
             bind_group,
             color,
@@ -560,6 +608,217 @@ impl Renderer {
         draw: &DrawList,
         region: Option<PixelRect>,
     ) -> Result<RgbaImage, RenderError> {
+        self.upload(camera, draw)?;
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        {
+            let target = wgpu::RenderPassColorAttachment {
+                view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
+                depth_slice: None,
+                resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
+                ops: self.colour_ops(draw.background),
+            };
+            let mut pass = self.begin_pass(&mut encoder, &[Some(target)]);
+            self.draw_instances(&mut pass, draw, region, |_, textured| {
+                if textured {
+                    &self.textured
+                } else {
+                    &self.pipeline
+                }
+            });
+        }
+        let bg = draw
+            .background
+            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
+        self.readback.read_in(
+            &self.device,
+            &self.queue,
+            encoder,
+            &self.color,
+            region,
+            [bg[0], bg[1], bg[2], 255],
+            READBACK_TIMEOUT,
+        )
+    }
+
+    /// Both label passes of a testbed in one render pass: `tires` (tire ids alone, the
+    /// unoccluded pass) drawn first into both targets, then `others` (the bodies that
+    /// may hide them, black) into the first alone, each target read back inside `region`
+    /// (`None`: whole) as [`Self::render_in`] reads it. The first image is the pass with
+    /// occluders, the second the tires alone; `tires` gives the background and light.
+    /// With depth testing, the first is the pass drawing everything, but for a pixel
+    /// where a tire and another body lie at exactly the same depth (drawn after, the other
+    /// body no longer wins the tie).
+    pub fn render_label_pair(
+        &mut self,
+        camera: &Camera,
+        tires: &DrawList,
+        others: &DrawList,
+        region: Option<PixelRect>,
+    ) -> Result<[RgbaImage; 2], RenderError> {
+        let mut all = tires.clone();
+        all.instances.extend_from_slice(&others.instances);
+        if all
+            .instances
+            .iter()
+            .any(|i| i.pattern.kind != PatternKind::None)
+        {
+            return Err(RenderError::NonFinite(
+                "a textured instance in a label pass",
+            ));
+        }
+        self.upload(camera, &all)?;
+        if self.second.is_none() {
+            self.second = Some(ColourTarget::new(
+                &self.device,
+                self.width,
+                self.height,
+                self.samples,
+            ));
+        }
+        let Some(second) = self.second.as_ref() else {
+            return Err(RenderError::Map("no second target".into()));
+        };
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("label passes"),
+            });
+        {
+            let ops = self.colour_ops(all.background);
+            let targets = [
+                Some(wgpu::RenderPassColorAttachment {
+                    view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
+                    depth_slice: None,
+                    resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
+                    ops,
+                }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: second.msaa_view.as_ref().unwrap_or(&second.view),
+                    depth_slice: None,
+                    resolve_target: second.msaa_view.as_ref().map(|_| &second.view),
+                    ops,
+                }),
+            ];
+            let mut pass = self.begin_pass(&mut encoder, &targets);
+            let n_tires = tires.instances.len();
+            self.draw_instances(&mut pass, &all, region, |k, _| {
+                if k < n_tires {
+                    &self.ids_both
+                } else {
+                    &self.ids_first
+                }
+            });
+        }
+        let bg = all
+            .background
+            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
+        crate::readback::read_all_in(
+            &self.device,
+            &self.queue,
+            encoder,
+            [
+                (&self.readback, &self.color),
+                (&second.readback, &second.texture),
+            ],
+            region,
+            [bg[0], bg[1], bg[2], 255],
+            READBACK_TIMEOUT,
+        )
+    }
+
+    /// A colour attachment's operations: cleared to `background`, stored unless a
+    /// multisampled target is resolved (the resolved target is what is read back).
+    fn colour_ops(&self, background: [f32; 3]) -> wgpu::Operations<wgpu::Color> {
+        let bg = background;
+        wgpu::Operations {
+            load: wgpu::LoadOp::Clear(wgpu::Color {
+                r: f64::from(bg[0]),
+                g: f64::from(bg[1]),
+                b: f64::from(bg[2]),
+                a: 1.0,
+            }),
+            store: if self.msaa_view.is_some() {
+                wgpu::StoreOp::Discard
+            } else {
+                wgpu::StoreOp::Store
+            },
+        }
+    }
+
+    /// A render pass into `targets` with the depth target cleared.
+    fn begin_pass<'e>(
+        &'e self,
+        encoder: &'e mut wgpu::CommandEncoder,
+        targets: &[Option<wgpu::RenderPassColorAttachment<'e>>],
+    ) -> wgpu::RenderPass<'e> {
+        encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("frame"),
+            color_attachments: targets,
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        })
+    }
+
+    /// Draws the uploaded instances of `draw` inside `region` (a scissor rectangle;
+    /// `None`: the whole frame; a region of no pixels: nothing), instance k with
+    /// `pipeline(k, textured)`.
+    fn draw_instances<'p>(
+        &'p self,
+        pass: &mut wgpu::RenderPass<'_>,
+        draw: &DrawList,
+        region: Option<PixelRect>,
+        pipeline: impl Fn(usize, bool) -> &'p wgpu::RenderPipeline,
+    ) {
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        if let Some(r) = region {
+            let x0 = r.x0.min(self.width);
+            let y0 = r.y0.min(self.height);
+            let (w, h) = (
+                r.x1.min(self.width).saturating_sub(x0),
+                r.y1.min(self.height).saturating_sub(y0),
+            );
+            if w == 0 || h == 0 {
+                return;
+            }
+            pass.set_scissor_rect(x0, y0, w, h);
+        }
+        let mut bound: Option<*const wgpu::RenderPipeline> = None;
+        for (k, inst) in draw.instances.iter().enumerate() {
+            let p = pipeline(k, inst.pattern.kind != PatternKind::None);
+            if bound != Some(std::ptr::from_ref(p)) {
+                pass.set_pipeline(p);
+                bound = Some(std::ptr::from_ref(p));
+            }
+            let mesh = &self.meshes[inst.mesh_id.0];
+            let k = k as u64;
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            // One instance per draw, bound by offset: no reliance on base-instance
+            // support (absent from some GL drivers).
+            pass.set_vertex_buffer(
+                1,
+                self.instances
+                    .slice(k * INSTANCE_SIZE..(k + 1) * INSTANCE_SIZE),
+            );
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.count, 0, 0..1);
+        }
+    }
+
+    /// Checks `draw` for `camera` and uploads its instances and globals.
+    fn upload(&mut self, camera: &Camera, draw: &DrawList) -> Result<(), RenderError> {
         if (camera.width_px, camera.height_px) != (self.width, self.height) {
             return Err(RenderError::SizeMismatch {
                 camera_w: camera.width_px,
@@ -642,98 +901,6 @@ impl Renderer {
             self.queue
                 .write_buffer(&self.instances, 0, bytemuck::cast_slice(&raw));
         }
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("frame"),
-            });
-        {
-            let bg = draw.background;
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("frame"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
-                    depth_slice: None,
-                    resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: f64::from(bg[0]),
-                            g: f64::from(bg[1]),
-                            b: f64::from(bg[2]),
-                            a: 1.0,
-                        }),
-                        // The resolved target is what is read back.
-                        store: if self.msaa_view.is_some() {
-                            wgpu::StoreOp::Discard
-                        } else {
-                            wgpu::StoreOp::Store
-                        },
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            let mut bound_textured = None;
-            let mut instances = draw.instances.iter().enumerate();
-            if let Some(r) = region {
-                let x0 = r.x0.min(self.width);
-                let y0 = r.y0.min(self.height);
-                let (w, h) = (
-                    r.x1.min(self.width).saturating_sub(x0),
-                    r.y1.min(self.height).saturating_sub(y0),
-                );
-                if w == 0 || h == 0 {
-                    // Nothing to draw.
-                    instances.by_ref().for_each(drop);
-                } else {
-                    pass.set_scissor_rect(x0, y0, w, h);
-                }
-            }
-            for (k, inst) in instances {
-                let textured = inst.pattern.kind != PatternKind::None;
-                if bound_textured != Some(textured) {
-                    pass.set_pipeline(if textured {
-                        &self.textured
-                    } else {
-                        &self.pipeline
-                    });
-                    bound_textured = Some(textured);
-                }
-                let mesh = &self.meshes[inst.mesh_id.0];
-                let k = k as u64;
-                pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-                // One instance per draw, bound by offset: no reliance on base-instance
-                // support (absent from some GL drivers).
-                pass.set_vertex_buffer(
-                    1,
-                    self.instances
-                        .slice(k * INSTANCE_SIZE..(k + 1) * INSTANCE_SIZE),
-                );
-                pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..mesh.count, 0, 0..1);
-            }
-        }
-        let bg = draw
-            .background
-            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
-        self.readback.read_in(
-            &self.device,
-            &self.queue,
-            encoder,
-            &self.color,
-            region,
-            [bg[0], bg[1], bg[2], 255],
-            READBACK_TIMEOUT,
-        )
+        Ok(())
     }
 }

@@ -71,13 +71,27 @@ impl Readback {
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        mut encoder: wgpu::CommandEncoder,
+        encoder: wgpu::CommandEncoder,
         texture: &wgpu::Texture,
         region: Option<PixelRect>,
         fill: [u8; 4],
         timeout: Duration,
     ) -> Result<RgbaImage, RenderError> {
-        let r = match region {
+        let [img] = read_all_in(
+            device,
+            queue,
+            encoder,
+            [(self, texture)],
+            region,
+            fill,
+            timeout,
+        )?;
+        Ok(img)
+    }
+
+    /// `region` clipped to this size (`None`: all of it).
+    fn clip(&self, region: Option<PixelRect>) -> PixelRect {
+        match region {
             None => PixelRect {
                 x0: 0,
                 y0: 0,
@@ -90,30 +104,84 @@ impl Readback {
                 x1: r.x1.min(self.width),
                 y1: r.y1.min(self.height),
             },
-        };
-        let (rw, rh) = (r.x1.saturating_sub(r.x0), r.y1.saturating_sub(r.y0));
-        let whole = (rw, rh) == (self.width, self.height);
-        let fill_image = || {
-            let mut img = RgbaImage::new(self.width, self.height);
-            if fill != [0; 4] {
-                for p in img.pixels_mut() {
-                    p.0 = fill;
-                }
-            }
-            img
-        };
-        if rw == 0 || rh == 0 {
-            // Nothing to copy; the work already in `encoder` still runs.
-            let index = queue.submit(Some(encoder.finish()));
-            device
-                .poll(wgpu::PollType::Wait {
-                    submission_index: Some(index),
-                    timeout: Some(timeout),
-                })
-                .map_err(|e| RenderError::Poll(e.to_string()))?;
-            return Ok(fill_image());
         }
-        let padded_row = padded_bytes_per_row(rw);
+    }
+
+    /// An image of this size in `fill`.
+    fn fill_image(&self, fill: [u8; 4]) -> RgbaImage {
+        let mut img = RgbaImage::new(self.width, self.height);
+        if fill != [0; 4] {
+            for p in img.pixels_mut() {
+                p.0 = fill;
+            }
+        }
+        img
+    }
+
+    /// The mapped copy of rectangle `r` (`padded_row` bytes a row) as an image of this
+    /// size, `fill` outside it.
+    fn image_of(
+        &self,
+        mapped: &[u8],
+        r: PixelRect,
+        padded_row: u32,
+        fill: [u8; 4],
+    ) -> Result<RgbaImage, RenderError> {
+        let (rw, rh) = (r.x1 - r.x0, r.y1 - r.y0);
+        let row = (rw * BYTES_PER_TEXEL) as usize;
+        if (rw, rh) == (self.width, self.height) {
+            let mut pixels = Vec::with_capacity(row * rh as usize);
+            for src in mapped.chunks_exact(padded_row as usize) {
+                pixels.extend_from_slice(&src[..row]);
+            }
+            return RgbaImage::from_raw(self.width, self.height, pixels)
+                .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()));
+        }
+        let mut img = self.fill_image(fill);
+        let stride = (self.width * BYTES_PER_TEXEL) as usize;
+        let at = (r.x0 * BYTES_PER_TEXEL) as usize;
+        let out: &mut [u8] = &mut img;
+        for (y, src) in mapped.chunks_exact(padded_row as usize).enumerate() {
+            let o = (r.y0 as usize + y) * stride + at;
+            out[o..o + row].copy_from_slice(&src[..row]);
+        }
+        Ok(img)
+    }
+}
+
+/// [`Readback::read_in`] of several textures (each into its own readback, all of the same
+/// size) after one submission of `encoder`: the images in order.
+pub fn read_all_in<const N: usize>(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    mut encoder: wgpu::CommandEncoder,
+    targets: [(&Readback, &wgpu::Texture); N],
+    region: Option<PixelRect>,
+    fill: [u8; 4],
+    timeout: Duration,
+) -> Result<[RgbaImage; N], RenderError> {
+    let first = targets[0].0;
+    if targets
+        .iter()
+        .any(|(rb, _)| (rb.width, rb.height) != (first.width, first.height))
+    {
+        return Err(RenderError::Map("readbacks of different sizes".into()));
+    }
+    let r = first.clip(region);
+    let (rw, rh) = (r.x1.saturating_sub(r.x0), r.y1.saturating_sub(r.y0));
+    if rw == 0 || rh == 0 {
+        // Nothing to copy; the work already in `encoder` still runs.
+        let index = queue.submit(Some(encoder.finish()));
+        device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(index),
+                timeout: Some(timeout),
+            })
+            .map_err(|e| RenderError::Poll(e.to_string()))?;
+        return Ok(targets.map(|(rb, _)| rb.fill_image(fill)));
+    }
+    let padded_row = padded_bytes_per_row(rw);
+    for (rb, texture) in &targets {
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture,
@@ -126,7 +194,7 @@ impl Readback {
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: &self.buffer,
+                buffer: &rb.buffer,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(padded_row),
@@ -139,62 +207,70 @@ impl Readback {
                 depth_or_array_layers: 1,
             },
         );
-        let index = queue.submit(Some(encoder.finish()));
-        let slice = self.buffer.slice(..u64::from(padded_row) * u64::from(rh));
-        let (tx, rx) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            // The receiver may be gone after a timeout; nothing to do then.
-            let _ = tx.send(r);
-        });
-        let deadline = Instant::now() + timeout;
-        loop {
-            match rx.try_recv() {
-                Ok(Ok(())) => break,
-                Ok(Err(e)) => return Err(RenderError::Map(e.to_string())),
-                Err(mpsc::TryRecvError::Disconnected) => {
-                    return Err(RenderError::Map("the map callback was dropped".into()));
-                }
-                Err(mpsc::TryRecvError::Empty) => {}
+    }
+    let index = queue.submit(Some(encoder.finish()));
+    let bytes = u64::from(padded_row) * u64::from(rh);
+    let (tx, rx) = mpsc::channel();
+    for (k, (rb, _)) in targets.iter().enumerate() {
+        let tx = tx.clone();
+        rb.buffer
+            .slice(..bytes)
+            .map_async(wgpu::MapMode::Read, move |r| {
+                // The receiver may be gone after a timeout; nothing to do then.
+                let _ = tx.send((k, r));
+            });
+    }
+    drop(tx);
+    let deadline = Instant::now() + timeout;
+    let mut mapped = 0;
+    while mapped < N {
+        match rx.try_recv() {
+            Ok((_, Ok(()))) => {
+                mapped += 1;
+                continue;
             }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(RenderError::Timeout(timeout));
+            Ok((_, Err(e))) => {
+                return Err(RenderError::Map(e.to_string()));
             }
-            let step = (deadline - now).min(Duration::from_millis(100));
-            match device.poll(wgpu::PollType::Wait {
-                submission_index: Some(index.clone()),
-                timeout: Some(step),
-            }) {
-                Ok(_) | Err(wgpu::PollError::Timeout) => {}
-                Err(e) => return Err(RenderError::Poll(e.to_string())),
+            Err(mpsc::TryRecvError::Disconnected) => {
+                return Err(RenderError::Map("the map callback was dropped".into()));
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Err(RenderError::Timeout(timeout));
+        }
+        let step = (deadline - now).min(Duration::from_millis(100));
+        match device.poll(wgpu::PollType::Wait {
+            submission_index: Some(index.clone()),
+            timeout: Some(step),
+        }) {
+            Ok(_) | Err(wgpu::PollError::Timeout) => {}
+            Err(e) => {
+                return Err(RenderError::Poll(e.to_string()));
             }
         }
-        let row = (rw * BYTES_PER_TEXEL) as usize;
-        let copied = match slice.get_mapped_range() {
-            Ok(mapped) if whole => {
-                let mut pixels = Vec::with_capacity(row * rh as usize);
-                for src in mapped.chunks_exact(padded_row as usize) {
-                    pixels.extend_from_slice(&src[..row]);
-                }
-                RgbaImage::from_raw(self.width, self.height, pixels)
-                    .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()))
-            }
-            Ok(mapped) => {
-                let mut img = fill_image();
-                let stride = (self.width * BYTES_PER_TEXEL) as usize;
-                let at = (r.x0 * BYTES_PER_TEXEL) as usize;
-                let out: &mut [u8] = &mut img;
-                for (y, src) in mapped.chunks_exact(padded_row as usize).enumerate() {
-                    let o = (r.y0 as usize + y) * stride + at;
-                    out[o..o + row].copy_from_slice(&src[..row]);
-                }
-                Ok(img)
-            }
+    }
+    let mut images = Vec::with_capacity(N);
+    let mut failed = None;
+    for (rb, _) in &targets {
+        let img = match rb.buffer.slice(..bytes).get_mapped_range() {
+            Ok(m) => rb.image_of(&m, r, padded_row, fill),
             Err(e) => Err(RenderError::Map(e.to_string())),
         };
-        self.buffer.unmap();
-        copied
+        rb.buffer.unmap();
+        match img {
+            Ok(i) => images.push(i),
+            Err(e) => failed = failed.or(Some(e)),
+        }
     }
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    images
+        .try_into()
+        .map_err(|_| RenderError::Map("an image was not read back".into()))
 }
 
 #[cfg(test)]

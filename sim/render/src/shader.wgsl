@@ -145,3 +145,18 @@ fn vs_plain(v: PlainIn) -> PlainOut {
 fn fs_plain(f: PlainOut) -> @location(0) vec4<f32> {
     return vec4<f32>(f.colour, 1.0);
 }
+
+// Both label passes in one: tire ids to both targets (drawn first, the tires alone), the
+// other bodies (drawn after, with the second target's writes masked off) to the first.
+struct IdsOut {
+    @location(0) visible: vec4<f32>,
+    @location(1) unoccluded: vec4<f32>,
+};
+
+@fragment
+fn fs_ids(f: PlainOut) -> IdsOut {
+    var out: IdsOut;
+    out.visible = vec4<f32>(f.colour, 1.0);
+    out.unoccluded = out.visible;
+    return out;
+}

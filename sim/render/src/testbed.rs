@@ -249,6 +249,31 @@ impl Renderer {
         self.paint_testbed(testbed, view, Paint::TireIds { occluders }, 0.0, props)
     }
 
+    /// Both label passes' draw lists at once, for [`Renderer::render_label_pair`]: the
+    /// tires alone (the pass without occluders, `testbed_id_draw_list(.., false, ..)`)
+    /// and every other body of the pass with occluders, each in its order there.
+    pub fn testbed_id_draw_lists(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        props: &[Prop],
+    ) -> Result<(DrawList, DrawList), RenderError> {
+        let all = self.testbed_id_draw_list(testbed, view, true, props)?;
+        let is_tire = |i: &Instance| (0..4).any(|k| tire_id_colour(k) == i.colour);
+        let (tires, others): (Vec<Instance>, Vec<Instance>) =
+            all.instances.iter().partition(|i| is_tire(i));
+        Ok((
+            DrawList {
+                instances: tires,
+                ..all.clone()
+            },
+            DrawList {
+                instances: others,
+                ..all
+            },
+        ))
+    }
+
     /// The solids of the label pass with occluders (every collider and piston rod
     /// `testbed_id_draw_list` draws), for exact CPU depth ([`super::raycast`]).
     pub fn testbed_solids(

@@ -42,9 +42,10 @@ pub struct LabelPasses {
     pub region: Option<PixelRect>,
 }
 
-/// Frame `k`'s two label passes, for checking a dataset's masks: drawn whole (`cropped`
-/// false), or as `generate` draws them, only inside the tires' region ([`tire_region`];
-/// `cropped` true), which must give the same images.
+/// Frame `k`'s two label passes, for checking a dataset's masks: drawn whole, one render
+/// pass each (`cropped` false), or as `generate` draws them, both in one render pass and
+/// only inside the tires' region ([`tire_region`]; `cropped` true), which must give the
+/// same images.
 pub fn frame_label_passes(
     scene: &Scene,
     opts: &DatasetOptions,
@@ -61,10 +62,18 @@ pub fn frame_label_passes(
             .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
     )?;
     let solids = source.solids(&tb, &view)?;
-    let region = tire_region(&solids, &view.intrinsics, NEAR_MM).filter(|_| cropped);
+    if !cropped {
+        return Ok(LabelPasses {
+            visible: source.label_pass(&tb, &view, true)?,
+            unoccluded: source.label_pass(&tb, &view, false)?,
+            region: None,
+        });
+    }
+    let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
+    let [visible, unoccluded] = source.label_passes_in(&tb, &view, region)?;
     Ok(LabelPasses {
-        visible: source.label_pass_in(&tb, &view, true, region)?,
-        unoccluded: source.label_pass_in(&tb, &view, false, region)?,
+        visible,
+        unoccluded,
         region,
     })
 }
@@ -450,8 +459,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 let rgb = source.frame(&tb, d.noise_seed)?;
                 let solids = source.solids(&tb, &view)?;
                 let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
-                let visible_pass = source.label_pass_in(&tb, &view, true, region)?;
-                let unoccluded_pass = source.label_pass_in(&tb, &view, false, region)?;
+                let [visible_pass, unoccluded_pass] = source.label_passes_in(&tb, &view, region)?;
                 // The region is the pinhole image's: through a lens distortion the
                 // label passes' tire pixels move, so the labels read them all.
                 let region = region.filter(|_| scene.camera.distortion.is_none());

@@ -10,11 +10,10 @@ use super::{DatasetError, write_atomic, write_err};
 pub fn encode_png(img: &RgbaImage) -> Result<Vec<u8>, image::ImageError> {
     use image::ImageEncoder;
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    let rgb: Vec<u8> = img
-        .as_raw()
-        .chunks_exact(4)
-        .flat_map(|p| [p[0], p[1], p[2]])
-        .collect();
+    let mut rgb = vec![0u8; img.as_raw().len() / 4 * 3];
+    for (o, p) in rgb.chunks_exact_mut(3).zip(img.as_raw().chunks_exact(4)) {
+        o.copy_from_slice(&p[..3]);
+    }
     let mut out = Vec::with_capacity(rgb.len() / 2);
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub).write_image(
         &rgb,
