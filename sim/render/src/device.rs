@@ -137,6 +137,38 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// The corners of the vertices' box (mesh frame), for culling against a region.
+    corners: [glam::DVec3; 8],
+}
+
+/// Whether an instance of a mesh with these box `corners` under `model` (mesh → camera
+/// frame, column-major) cannot draw a pixel of `r` in `camera`'s pinhole image: every
+/// corner in front of the near plane and the box of their projections, grown by 2 px,
+/// clear of `r` (a triangle's pixels have their centres inside its projection, which
+/// lies inside the projected corners' hull).
+fn misses(
+    corners: &[glam::DVec3; 8],
+    model: &[[f32; 4]; 4],
+    camera: &Camera,
+    r: PixelRect,
+) -> bool {
+    let m = glam::Mat4::from_cols_array_2d(model).as_dmat4();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for c in corners {
+        let p = m.transform_point3(*c);
+        if !(p.is_finite() && p.z > NEAR_MM) {
+            return false;
+        }
+        let u = camera.fx_px * p.x / p.z + camera.cx_px;
+        let v = camera.fy_px * p.y / p.z + camera.cy_px;
+        lo = [lo[0].min(u), lo[1].min(v)];
+        hi = [hi[0].max(u), hi[1].max(v)];
+    }
+    const MARGIN_PX: f64 = 2.0;
+    hi[0] + MARGIN_PX < f64::from(r.x0)
+        || lo[0] - MARGIN_PX > f64::from(r.x1)
+        || hi[1] + MARGIN_PX < f64::from(r.y0)
+        || lo[1] - MARGIN_PX > f64::from(r.y1)
 }
 
 /// The offscreen renderer. Built once; every frame reuses its device and pipeline.
@@ -584,10 +616,26 @@ impl Renderer {
         });
         self.queue
             .write_buffer(&indices, 0, bytemuck::cast_slice(&mesh.indices));
+        let (mut lo, mut hi) = (
+            glam::DVec3::splat(f64::INFINITY),
+            glam::DVec3::splat(f64::NEG_INFINITY),
+        );
+        for v in &mesh.vertices {
+            let p = glam::DVec3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
+            (lo, hi) = (lo.min(p), hi.max(p));
+        }
+        let corners = std::array::from_fn(|k| {
+            glam::DVec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            )
+        });
         self.meshes.push(GpuMesh {
             vertices,
             indices,
             count: mesh.indices.len() as u32,
+            corners,
         });
         Ok(MeshId(self.meshes.len() - 1))
     }
@@ -622,7 +670,7 @@ impl Renderer {
                 ops: self.colour_ops(draw.background),
             };
             let mut pass = self.begin_pass(&mut encoder, &[Some(target)]);
-            self.draw_instances(&mut pass, draw, region, |_, textured| {
+            self.draw_instances(&mut pass, camera, draw, region, |_, textured| {
                 if textured {
                     &self.textured
                 } else {
@@ -705,7 +753,7 @@ impl Renderer {
             ];
             let mut pass = self.begin_pass(&mut encoder, &targets);
             let n_tires = tires.instances.len();
-            self.draw_instances(&mut pass, &all, region, |k, _| {
+            self.draw_instances(&mut pass, camera, &all, region, |k, _| {
                 if k < n_tires {
                     &self.ids_both
                 } else {
@@ -778,6 +826,7 @@ impl Renderer {
     fn draw_instances<'p>(
         &'p self,
         pass: &mut wgpu::RenderPass<'_>,
+        camera: &Camera,
         draw: &DrawList,
         region: Option<PixelRect>,
         pipeline: impl Fn(usize, bool) -> &'p wgpu::RenderPipeline,
@@ -803,6 +852,10 @@ impl Renderer {
                 bound = Some(std::ptr::from_ref(p));
             }
             let mesh = &self.meshes[inst.mesh_id.0];
+            // An instance wholly outside the region draws nothing there: left out.
+            if region.is_some_and(|r| misses(&mesh.corners, &inst.model, camera, r)) {
+                continue;
+            }
             let k = k as u64;
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             // One instance per draw, bound by offset: no reliance on base-instance

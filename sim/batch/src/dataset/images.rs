@@ -33,7 +33,7 @@ pub(super) fn encode_grey_png(
 ) -> Result<Vec<u8>, image::ImageError> {
     use image::ImageEncoder;
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(bytes.len() / 16);
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
         .write_image(bytes, w, h, colour)?;
     Ok(out)

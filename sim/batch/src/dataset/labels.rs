@@ -122,12 +122,17 @@ fn clip(region: Option<PixelRect>, w: u32, h: u32) -> PixelRect {
     }
 }
 
-/// The pixel indices of `region` (clipped to `w × h`; `None`: all), row by row.
-fn region_indices(region: Option<PixelRect>, w: u32, h: u32) -> impl Iterator<Item = usize> {
+/// The pixels (x, y, row-major index) of `region` (clipped to `w × h`; `None`: all),
+/// row by row.
+fn region_pixels(
+    region: Option<PixelRect>,
+    w: u32,
+    h: u32,
+) -> impl Iterator<Item = (usize, usize, usize)> {
     let r = clip(region, w, h);
     let w = w as usize;
     (r.y0 as usize..r.y1 as usize)
-        .flat_map(move |y| (y * w + r.x0 as usize)..(y * w + r.x1 as usize))
+        .flat_map(move |y| (r.x0 as usize..r.x1 as usize).map(move |x| (x, y, y * w + x)))
 }
 
 /// Counts and extent of tire pixels in a label pass's ids, all of them inside `region`.
@@ -135,10 +140,10 @@ fn count_tires(ids: &[Option<u8>], w: u32, region: Option<PixelRect>) -> ([u64; 
     let h = (ids.len() / w.max(1) as usize) as u32;
     let mut n = [0u64; 4];
     let mut e = None;
-    for i in region_indices(region, w, h) {
+    for (x, y, i) in region_pixels(region, w, h) {
         if let Some(k) = ids[i] {
             n[usize::from(k)] += 1;
-            e = extend(e, (i % w as usize) as i64, (i / w as usize) as i64);
+            e = extend(e, x as i64, y as i64);
         }
     }
     (n, e)
@@ -335,13 +340,13 @@ pub fn depth_image(
     let (tires, solids) = (Culled::new(&tires), Culled::new(solids));
     let mut out = vec![0u16; unoccluded_ids.len()];
     let h = (unoccluded_ids.len() / w.max(1)) as u32;
-    for i in region_indices(region, w as u32, h) {
+    for (x, y, i) in region_pixels(region, w as u32, h) {
         let (all, vis) = (unoccluded_ids[i], visible_ids[i]);
         if all.is_none() {
             continue;
         }
         let list = if vis.is_some() { &tires } else { &solids };
-        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        let (x, y) = (x as f64, y as f64);
         // The ray through the pixel's centre. The (distorted) label pixel shows the ideal
         // pinhole pixel that contains that ray's point, which MSAA counted covered when
         // all its samples are: where the ray itself just misses (an edge through the
