@@ -179,7 +179,7 @@ impl<'a> Culled<'a> {
                     [mid - half - slack, mid + half + slack]
                 };
                 let (x, y) = (range(c.x), range(c.y));
-                if [x, y].iter().flatten().all(|v| !v.is_nan()) {
+                let sphere = if [x, y].iter().flatten().all(|v| !v.is_nan()) {
                     [x[0], x[1], y[0], y[1]]
                 } else {
                     [
@@ -188,6 +188,16 @@ impl<'a> Culled<'a> {
                         f64::NEG_INFINITY,
                         f64::INFINITY,
                     ]
+                };
+                // Both boxes hold every direction meeting the solid: their overlap does.
+                match shape_box(s) {
+                    Some(b) => [
+                        sphere[0].max(b[0]),
+                        sphere[1].min(b[1]),
+                        sphere[2].max(b[2]),
+                        sphere[3].min(b[3]),
+                    ],
+                    None => sphere,
                 }
             })
             .collect();
@@ -210,6 +220,73 @@ impl<'a> Culled<'a> {
         }
         best
     }
+}
+
+/// The box [x_lo, x_hi, y_lo, y_hi] of the directions (x, y, 1) of the rays meeting
+/// solid `s`, from its shape: a cube's is its corners' projections', a cylinder's its
+/// two rims' (each an ellipse in the image, whose extremes are solved for; the
+/// cylinder's silhouette is their hull), with a relative slack of 10⁻⁹ for rounding.
+/// `None` (no bound) when part of the solid lies at or behind the camera's z = 0 plane.
+fn shape_box(s: &Solid) -> Option<[f64; 4]> {
+    let m = s.model;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut add = |p: DVec3| {
+        let (x, y) = (p.x / p.z, p.y / p.z);
+        lo = [lo[0].min(x), lo[1].min(y)];
+        hi = [hi[0].max(x), hi[1].max(y)];
+    };
+    match s.shape {
+        SolidShape::Cube => {
+            for k in 0..8 {
+                let u = DVec3::new(
+                    if k & 1 == 0 { -0.5 } else { 0.5 },
+                    if k & 2 == 0 { -0.5 } else { 0.5 },
+                    if k & 4 == 0 { -0.5 } else { 0.5 },
+                );
+                let p = m.transform_point3(u);
+                if p.z.is_nan() || p.z <= 0.0 {
+                    return None;
+                }
+                add(p);
+            }
+        }
+        SolidShape::Cylinder => {
+            let (u, v) = (m.x_axis.truncate(), m.z_axis.truncate());
+            for y in [-0.5, 0.5] {
+                let c = m.transform_point3(DVec3::new(0.0, y, 0.0));
+                let near = c.z - u.z.hypot(v.z);
+                if near.is_nan() || near <= 0.0 {
+                    return None;
+                }
+                let at = |t: f64| c + u * t.cos() + v * t.sin();
+                // d/dθ of (P_a / P_z) is 0 where A cos θ + B sin θ + D = 0 (a = x, y).
+                for (ca, ua, va) in [(c.x, u.x, v.x), (c.y, u.y, v.y)] {
+                    let a = va * c.z - ca * v.z;
+                    let b = ca * u.z - ua * c.z;
+                    let d = va * u.z - ua * v.z;
+                    let r = a.hypot(b);
+                    if r.is_nan() || r <= 0.0 {
+                        return None;
+                    }
+                    let (t0, dt) = (b.atan2(a), (-d / r).clamp(-1.0, 1.0).acos());
+                    add(at(t0 + dt));
+                    add(at(t0 - dt));
+                }
+                // The ends of the rim's axes too (inside the true extremes).
+                for t in [0.0, 1.0, 2.0, 3.0] {
+                    add(at(t * std::f64::consts::FRAC_PI_2));
+                }
+            }
+        }
+    }
+    let slack = |v: f64| 1e-9 * (1.0 + v.abs());
+    let b = [
+        lo[0] - slack(lo[0]),
+        hi[0] + slack(hi[0]),
+        lo[1] - slack(lo[1]),
+        hi[1] + slack(hi[1]),
+    ];
+    b.iter().all(|v| v.is_finite()).then_some(b)
 }
 
 /// Rim samples per tire in [`tire_region`].
@@ -351,6 +428,38 @@ mod tests {
             );
         }
         let culled = Culled::new(&solids);
+        // Rays grazing each solid: through points of its rims or corners, nudged in and
+        // out by a part in 10⁸.
+        for s in &solids {
+            for k in 0..64 {
+                let t = std::f64::consts::TAU * f64::from(k) / 64.0;
+                for y in [-0.5, 0.5] {
+                    let p = match s.shape {
+                        SolidShape::Cylinder => {
+                            s.model.transform_point3(DVec3::new(t.cos(), y, t.sin()))
+                        }
+                        SolidShape::Cube => s.model.transform_point3(DVec3::new(
+                            0.5 * t.cos().signum(),
+                            y,
+                            0.5 * t.sin().signum(),
+                        )),
+                    };
+                    if p.z <= 0.0 {
+                        continue;
+                    }
+                    let centre = s.model.w_axis.truncate();
+                    for nudge in [-1e-8, 0.0, 1e-8] {
+                        let q = p + (p - centre) * nudge;
+                        let dir = DVec3::new(q.x / q.z, q.y / q.z, 1.0);
+                        assert_eq!(
+                            culled.nearest(dir),
+                            nearest(&solids, dir),
+                            "grazing ray {dir}"
+                        );
+                    }
+                }
+            }
+        }
         let mut hits = 0;
         for i in -60..=60 {
             for j in -50..=50 {
