@@ -105,7 +105,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
     let made = f64::from((summary.frames - summary.resumed).max(1));
     let st = &summary.stages;
     eprintln!(
-        "docksim: per frame: render {:.1} ms (render thread); label {:.1} ms, PNG encode {:.1} ms (two workers); write {:.1} ms (two I/O threads)",
+        "docksim: per frame: render {:.1} ms (two render threads); label {:.1} ms, PNG encode {:.1} ms (two workers); write {:.1} ms (two I/O threads)",
         st.render_s * 1e3 / made,
         st.label_s * 1e3 / made,
         st.encode_s * 1e3 / made,

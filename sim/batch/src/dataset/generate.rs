@@ -1,5 +1,6 @@
-//! Making a dataset: the render thread, two workers that label and encode each frame,
-//! two I/O threads that write its files and append its label line (see the module doc).
+//! Making a dataset: two render threads (a device each), two workers that label and encode
+//! each frame, two I/O threads that write its files and append its label line (see the
+//! module doc).
 
 use std::fs;
 use std::io::Write;
@@ -30,6 +31,9 @@ use crate::render::View;
 use crate::render::device::NEAR_MM;
 use crate::render::raycast::{Solid, tire_region};
 use crate::scene::Scene;
+
+/// Render threads of [`generate`], each with its own device.
+const RENDER_THREADS: usize = 2;
 
 /// A frame's two label passes, as [`frame_label_passes`] draws them.
 #[derive(Debug, Clone)]
@@ -95,12 +99,12 @@ struct RenderedFrame {
     render_s: f64,
 }
 
-/// Per-stage wall times of the frames made, s (summed over frames; the worker stages run
-/// on two threads beside the render thread).
+/// Per-stage wall times of the frames made, s (summed over frames; the render stage runs
+/// on two render threads, the worker stages on two threads beside them).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StageTimes {
     /// Placing the testbed and rendering (colour with its camera effects, two label
-    /// passes, the solids), on the render thread.
+    /// passes, the solids), on a render thread.
     pub render_s: f64,
     /// Tire ids, labels, the silhouette outside the image, depth, the label line (RLE).
     pub label_s: f64,
@@ -309,17 +313,25 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     }
     let lines_file = Mutex::new(lines_file);
 
-    let mut source = FrameSource::new(scene, ViewKind::Camera)?;
-    let adapter = source.renderer().adapter_info().name.clone();
+    // Two render threads, each with its own device: while one waits on the rasterizer
+    // (or places and draws), the other renders (one when a single frame is left).
+    let to_make = (0..opts.frames).filter(|k| !done.contains_key(k)).count();
+    let mut sources = Vec::with_capacity(RENDER_THREADS);
+    for _ in 0..RENDER_THREADS.min(to_make).max(1) {
+        sources.push(FrameSource::new(scene, ViewKind::Camera)?);
+    }
+    let adapter = sources[0].renderer().adapter_info().name.clone();
     let view = View::camera(&scene.camera);
     let base_effects = scene.noise;
     let started = Instant::now();
     let bar = &opts.progress;
     bar.start("frames", u64::from(opts.frames));
     bar.advance(u64::from(resumed), "");
-    let mut frame_ms = Vec::new();
-    let mut rendered = 0u32;
-    // The render thread places and renders; two workers beside it label and encode each
+    let frame_ms = Mutex::new(Vec::new());
+    let rendered = AtomicU32::new(0);
+    let next_frame = AtomicU32::new(0);
+    let render_error: Mutex<Option<DatasetError>> = Mutex::new(None);
+    // The render threads place and render; two workers beside them label and encode each
     // frame; two I/O threads write its files and then append its line. The first error
     // stops everything: no frame is rendered or written after it.
     let (tx, rx) = mpsc::sync_channel::<RenderedFrame>(2);
@@ -337,8 +349,8 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
     };
     // Encoded frames go to two I/O threads, which write them (a sync per file) and
     // append their lines, so that the workers wait on the disk only when both are busy.
-    // Handed over, not queued: at most seven frames are in flight (two writing, two
-    // labelled or encoded, two queued, one rendering) when a write fails.
+    // Handed over, not queued: at most eight frames are in flight (two writing, two
+    // labelled or encoded, two queued, two rendering) when a write fails.
     type Encoded = (u32, [Vec<u8>; 4], String, StageTimes);
     let (io_tx, io_rx) = mpsc::sync_channel::<Encoded>(0);
     let io_rx = Arc::new(Mutex::new(io_rx));
@@ -436,60 +448,93 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             });
         }
         drop(io_tx);
-        let mut render_all = || -> Result<(), DatasetError> {
-            for k in 0..opts.frames {
-                if stopped.load(Ordering::SeqCst) {
-                    break;
-                }
-                if done.contains_key(&k) {
-                    continue;
-                }
-                let t0 = Instant::now();
-                let d = draw_frame(scene, opts, k);
-                let tb = scene.testbed_posed(
-                    Some(&d.gear),
-                    d.chaser_o3
-                        .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
-                )?;
-                source.set_style(d.style);
-                source.set_props(d.props.clone());
-                let mut effects = base_effects;
-                effects.pixel_sigma += d.pixel_sigma;
-                source.set_effects(effects);
-                let rgb = source.frame(&tb, d.noise_seed)?;
-                let solids = source.solids(&tb, &view)?;
-                let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
-                let [visible_pass, unoccluded_pass] = source.label_passes_in(&tb, &view, region)?;
-                // The region is the pinhole image's: through a lens distortion the
-                // label passes' tire pixels move, so the labels read them all.
-                let region = region.filter(|_| scene.camera.distortion.is_none());
-                let render_s = t0.elapsed().as_secs_f64();
-                frame_ms.push(render_s * 1e3);
-                let frame = RenderedFrame {
-                    k,
-                    rgb,
-                    visible_pass,
-                    unoccluded_pass,
-                    solids,
-                    region,
-                    gear: tb.gear_pose(),
-                    occluder: d.chaser_o3.is_some(),
-                    render_meta: d.meta(&base_effects),
-                    render_s,
+        for mut source in sources {
+            let tx = tx.clone();
+            let (frame_ms, rendered, next_frame, render_error, stopped, done) = (
+                &frame_ms,
+                &rendered,
+                &next_frame,
+                &render_error,
+                &stopped,
+                &done,
+            );
+            s.spawn(move || {
+                let mut render_all = || -> Result<(), DatasetError> {
+                    loop {
+                        if stopped.load(Ordering::SeqCst) {
+                            break;
+                        }
+                        let k = next_frame.fetch_add(1, Ordering::SeqCst);
+                        if k >= opts.frames {
+                            break;
+                        }
+                        if done.contains_key(&k) {
+                            continue;
+                        }
+                        let t0 = Instant::now();
+                        let d = draw_frame(scene, opts, k);
+                        let tb = scene.testbed_posed(
+                            Some(&d.gear),
+                            d.chaser_o3.map(|o| {
+                                controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)
+                            }),
+                        )?;
+                        source.set_style(d.style);
+                        source.set_props(d.props.clone());
+                        let mut effects = base_effects;
+                        effects.pixel_sigma += d.pixel_sigma;
+                        source.set_effects(effects);
+                        let rgb = source.frame(&tb, d.noise_seed)?;
+                        let solids = source.solids(&tb, &view)?;
+                        let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
+                        let [visible_pass, unoccluded_pass] =
+                            source.label_passes_in(&tb, &view, region)?;
+                        // The region is the pinhole image's: through a lens distortion the
+                        // label passes' tire pixels move, so the labels read them all.
+                        let region = region.filter(|_| scene.camera.distortion.is_none());
+                        let render_s = t0.elapsed().as_secs_f64();
+                        if let Ok(mut v) = frame_ms.lock() {
+                            v.push(render_s * 1e3);
+                        }
+                        let frame = RenderedFrame {
+                            k,
+                            rgb,
+                            visible_pass,
+                            unoccluded_pass,
+                            solids,
+                            region,
+                            gear: tb.gear_pose(),
+                            occluder: d.chaser_o3.is_some(),
+                            render_meta: d.meta(&base_effects),
+                            render_s,
+                        };
+                        rendered.fetch_add(1, Ordering::SeqCst);
+                        if tx.send(frame).is_err() {
+                            break;
+                        }
+                        bar.advance(1, "");
+                    }
+                    Ok(())
                 };
-                rendered += 1;
-                if tx.send(frame).is_err() {
-                    break;
+                if let Err(e) = render_all() {
+                    // Stop the other render thread; this error is the run's.
+                    stopped.store(true, Ordering::SeqCst);
+                    if let Ok(mut w) = render_error.lock() {
+                        w.get_or_insert(e);
+                    }
                 }
-                bar.advance(1, "");
-            }
-            Ok(())
-        };
-        let r = render_all();
+            });
+        }
         drop(tx);
-        r
+        Ok(())
     });
-    // The writers are joined.
+    // Every thread is joined: a render thread's error is the run's.
+    let result = match render_error.into_inner() {
+        Ok(Some(e)) => Err(e),
+        _ => result,
+    };
+    let rendered = rendered.into_inner();
+    let mut frame_ms = frame_ms.into_inner().unwrap_or_default();
     bar.finish();
     if let Some(e) = first_error.into_inner().ok().flatten() {
         return Err(DatasetError::Stopped {

@@ -118,7 +118,7 @@ pub struct DatasetSummary {
     /// Frames made per second this run, PNG writes included.
     pub frames_per_s: f64,
     /// Median time to place and render one frame (colour with its camera effects, two
-    /// label passes, the solids) on the render thread, ms.
+    /// label passes, the solids) on a render thread, ms.
     pub median_frame_ms: f64,
     /// The adapter.
     pub adapter: String,
