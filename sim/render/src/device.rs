@@ -117,6 +117,8 @@ struct Globals {
     to_light: [f32; 4],
     shading: [f32; 4],
     light_colour: [f32; 4],
+    /// The background (rgb; a = 1), for a clear inside a scissor rectangle.
+    background: [f32; 4],
 }
 
 #[repr(C)]
@@ -185,6 +187,8 @@ pub struct Renderer {
     ids_both: wgpu::RenderPipeline,
     /// ... any other body to the first alone.
     ids_first: wgpu::RenderPipeline,
+    /// Both label targets cleared inside the scissor rectangle.
+    clear_ids: wgpu::RenderPipeline,
     /// The second target of [`Self::render_label_pair`], made on its first use.
     second: Option<ColourTarget>,
     globals: wgpu::Buffer,
@@ -507,6 +511,39 @@ impl Renderer {
             height,
             depth_or_array_layers: 1,
         };
+        // A clear of the label targets inside the scissor rectangle: a triangle over the
+        // whole viewport at the far plane in the background colour, written whatever the
+        // depth (a `LoadOp::Clear` would clear the whole targets).
+        let clear_ids = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scissored clear"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_clear"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Always),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_clear_ids"),
+                compilation_options: Default::default(),
+                targets: &[target(all), target(all)],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
         let ColourTarget {
             texture: color,
             view: color_view,
@@ -534,6 +571,7 @@ impl Renderer {
             textured,
             ids_both,
             ids_first,
+            clear_ids,
             second: None,
             globals,
             bind_group,
@@ -669,7 +707,7 @@ impl Renderer {
                 resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
                 ops: self.colour_ops(draw.background),
             };
-            let mut pass = self.begin_pass(&mut encoder, &[Some(target)]);
+            let mut pass = self.begin_pass(&mut encoder, &[Some(target)], true);
             self.draw_instances(&mut pass, camera, draw, region, |_, textured| {
                 if textured {
                     &self.textured
@@ -736,7 +774,13 @@ impl Renderer {
                 label: Some("label passes"),
             });
         {
-            let ops = self.colour_ops(all.background);
+            // Inside a region the targets are cleared there alone, by `clear_ids` (the
+            // pixels outside are neither drawn nor read back).
+            let scissored = region.is_some();
+            let mut ops = self.colour_ops(all.background);
+            if scissored {
+                ops.load = wgpu::LoadOp::Load;
+            }
             let targets = [
                 Some(wgpu::RenderPassColorAttachment {
                     view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
@@ -751,8 +795,22 @@ impl Renderer {
                     ops,
                 }),
             ];
-            let mut pass = self.begin_pass(&mut encoder, &targets);
+            let mut pass = self.begin_pass(&mut encoder, &targets, !scissored);
             let n_tires = tires.instances.len();
+            if let Some(r) = region {
+                let x0 = r.x0.min(self.width);
+                let y0 = r.y0.min(self.height);
+                let (w, h) = (
+                    r.x1.min(self.width).saturating_sub(x0),
+                    r.y1.min(self.height).saturating_sub(y0),
+                );
+                if w > 0 && h > 0 {
+                    pass.set_scissor_rect(x0, y0, w, h);
+                    pass.set_pipeline(&self.clear_ids);
+                    pass.set_bind_group(0, &self.bind_group, &[]);
+                    pass.draw(0..3, 0..1);
+                }
+            }
             self.draw_instances(&mut pass, camera, &all, region, |k, _| {
                 if k < n_tires {
                     &self.ids_both
@@ -797,11 +855,13 @@ impl Renderer {
         }
     }
 
-    /// A render pass into `targets` with the depth target cleared.
+    /// A render pass into `targets` with the depth target cleared (`clear_depth`) or
+    /// loaded.
     fn begin_pass<'e>(
         &'e self,
         encoder: &'e mut wgpu::CommandEncoder,
         targets: &[Option<wgpu::RenderPassColorAttachment<'e>>],
+        clear_depth: bool,
     ) -> wgpu::RenderPass<'e> {
         encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("frame"),
@@ -809,7 +869,11 @@ impl Renderer {
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.depth_view,
                 depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
+                    load: if clear_depth {
+                        wgpu::LoadOp::Clear(1.0)
+                    } else {
+                        wgpu::LoadOp::Load
+                    },
                     store: wgpu::StoreOp::Discard,
                 }),
                 stencil_ops: None,
@@ -942,6 +1006,10 @@ impl Renderer {
                     return Err(RenderError::NonFinite("light colour (must be ≥ 0)"));
                 }
                 [c[0], c[1], c[2], 1.0]
+            },
+            background: {
+                let b = draw.background;
+                [b[0], b[1], b[2], 1.0]
             },
         };
         self.queue

@@ -11,6 +11,8 @@ struct Globals {
     shading: vec4<f32>,
     // The light's colour (rgb multipliers; w unused).
     light_colour: vec4<f32>,
+    // The background (a scissored clear's colour; w = 1).
+    background: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -158,5 +160,22 @@ fn fs_ids(f: PlainOut) -> IdsOut {
     var out: IdsOut;
     out.visible = vec4<f32>(f.colour, 1.0);
     out.unoccluded = out.visible;
+    return out;
+}
+
+// A clear inside the scissor rectangle: one triangle over the whole viewport at the far
+// plane (depth 1, the depth clear's value).
+@vertex
+fn vs_clear(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let x = f32(i32(i & 1u) * 4 - 1);
+    let y = f32(i32(i >> 1u) * 4 - 1);
+    return vec4<f32>(x, y, 1.0, 1.0);
+}
+
+@fragment
+fn fs_clear_ids() -> IdsOut {
+    var out: IdsOut;
+    out.visible = g.background;
+    out.unoccluded = g.background;
     return out;
 }
