@@ -877,7 +877,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
 /// tires first, and only inside the tires' region) are the whole passes, drawn one after
 /// the other, pixel for pixel: over random draws
 /// (gear poses, a chaser raised in front, distractors), with and without a lens
-/// distortion, and with the gear crossing the image's edge.
+/// distortion, with the gear crossing the image's edge, and multisampled.
 #[test]
 fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
     let plain = scene("compound.json");
@@ -891,6 +891,13 @@ fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
     };
     let mut cut = plain.clone();
     cut.camera.cx_px += 450.0;
+    // Multisampled: the targets resolved, the region's clear reaching every sample.
+    let mut msaa = plain.clone();
+    msaa.render.samples = 4;
+    assert!(
+        source(&msaa).renderer().samples() > 1,
+        "the adapter draws this scene multisampled"
+    );
     let dir = tempfile::tempdir().expect("tempdir");
     let opts = sim::dataset::DatasetOptions {
         frames: 6,
@@ -908,7 +915,12 @@ fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
         },
     };
     let mut cropped_area = Vec::new();
-    for (name, s) in [("plain", &plain), ("distorted", &distorted), ("cut", &cut)] {
+    for (name, s) in [
+        ("plain", &plain),
+        ("distorted", &distorted),
+        ("cut", &cut),
+        ("msaa", &msaa),
+    ] {
         for k in 0..opts.frames {
             let whole = sim::dataset::frame_label_passes(s, &opts, k, false).expect("whole");
             let part = sim::dataset::frame_label_passes(s, &opts, k, true).expect("cropped");
