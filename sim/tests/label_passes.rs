@@ -1,0 +1,91 @@
+//! `docksim dataset`'s label passes, drawn only where the tires are: the same pixels as
+//! the whole passes.
+
+use controller::camera::Distortion;
+use sim::frames::{FrameSource, ViewKind};
+use sim::render::testbed::tire_id_of;
+
+// The end-to-end tests' helpers (`docksim_tests`), one file for both packages.
+#[allow(dead_code)]
+#[path = "../../tests/src/lib.rs"]
+mod support;
+use support::scene;
+
+/// The label passes drawn as `docksim dataset` draws them (both in one render pass, the
+/// tires first, and only inside the tires' region) are the whole passes, drawn one after
+/// the other, pixel for pixel: over random draws
+/// (gear poses, a chaser raised in front, distractors), with and without a lens
+/// distortion, with the gear crossing the image's edge, and multisampled.
+#[test]
+fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
+    let plain = scene("compound.json");
+    let mut distorted = plain.clone();
+    distorted.camera.distortion = Distortion {
+        k1: -0.25,
+        k2: 0.05,
+        p1: 0.001,
+        p2: -0.0015,
+        k3: 0.0,
+    };
+    let mut cut = plain.clone();
+    cut.camera.cx_px += 450.0;
+    // Multisampled: the targets resolved, the region's clear reaching every sample.
+    let mut msaa = plain.clone();
+    msaa.render.samples = 4;
+    assert!(
+        FrameSource::new(&msaa, ViewKind::Camera)
+            .expect("renderer")
+            .renderer()
+            .samples()
+            > 1,
+        "the adapter draws this scene multisampled"
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = sim::dataset::DatasetOptions {
+        frames: 6,
+        seed: 23,
+        out: dir.path().join("unused"),
+        randomize_lighting: true,
+        randomize_noise: false,
+        occluded_fraction: 0.5,
+        progress: Default::default(),
+        split: "train_pbr".into(),
+        domain: sim::dataset::DomainRandomization {
+            materials: true,
+            backdrop: true,
+            distractors: 8,
+        },
+    };
+    let mut cropped_area = Vec::new();
+    for (name, s) in [
+        ("plain", &plain),
+        ("distorted", &distorted),
+        ("cut", &cut),
+        ("msaa", &msaa),
+    ] {
+        for k in 0..opts.frames {
+            let whole = sim::dataset::frame_label_passes(s, &opts, k, false).expect("whole");
+            let part = sim::dataset::frame_label_passes(s, &opts, k, true).expect("cropped");
+            let tires = whole
+                .unoccluded
+                .pixels()
+                .filter(|p| tire_id_of(p).is_some());
+            assert!(
+                tires.count() > 1000,
+                "{name} frame {k}: the tires are in view"
+            );
+            assert!(
+                part.visible == whole.visible && part.unoccluded == whole.unoccluded,
+                "{name} frame {k}: the passes drawn in {:?} differ from the whole ones",
+                part.region
+            );
+            let r = part.region.expect("a region");
+            cropped_area.push(r.area() as f64 / f64::from(1280 * 1024));
+        }
+    }
+    // The region is a part of the frame, not all of it.
+    assert!(
+        cropped_area.iter().all(|&a| a < 0.6),
+        "regions' shares of the frame: {cropped_area:?}"
+    );
+}
