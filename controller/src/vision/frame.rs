@@ -65,6 +65,28 @@ impl PixelRect {
         (r.x0 < r.x1 && r.y0 < r.y1).then_some(r)
     }
 
+    /// `region` clipped to a `width × height` image (`None`: the whole image); it may hold
+    /// no pixels (then `x0 == x1` or `y0 == y1`).
+    pub fn within(region: Option<Self>, width: u32, height: u32) -> Self {
+        match region {
+            None => Self {
+                x0: 0,
+                y0: 0,
+                x1: width,
+                y1: height,
+            },
+            Some(r) => {
+                let (x1, y1) = (r.x1.min(width), r.y1.min(height));
+                Self {
+                    x0: r.x0.min(x1),
+                    y0: r.y0.min(y1),
+                    x1,
+                    y1,
+                }
+            }
+        }
+    }
+
     /// Whether pixel `(x, y)` lies inside.
     #[inline(always)]
     pub fn contains(&self, x: usize, y: usize) -> bool {

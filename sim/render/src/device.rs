@@ -181,6 +181,13 @@ pub struct Renderer {
     keyed: std::collections::HashMap<MeshKey, MeshId>,
 }
 
+/// `background` as the colour target stores it (alpha 1), to rounding: the pixels a
+/// region's readback leaves undrawn.
+fn background_bytes(background: [f32; 3]) -> [u8; 4] {
+    let b = background.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
+    [b[0], b[1], b[2], 255]
+}
+
 /// A colour target (resolved from a multisampled one when MSAA is on) and its readback.
 #[derive(Debug)]
 struct ColourTarget {
@@ -689,16 +696,13 @@ impl Renderer {
                 }
             });
         }
-        let bg = draw
-            .background
-            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
         self.readback.read_in(
             &self.device,
             &self.queue,
             encoder,
             &self.color,
             region,
-            [bg[0], bg[1], bg[2], 255],
+            background_bytes(draw.background),
             READBACK_TIMEOUT,
         )
     }
@@ -763,17 +767,8 @@ impl Renderer {
         pipeline: impl Fn(usize, bool) -> &'p wgpu::RenderPipeline,
     ) {
         pass.set_bind_group(0, &self.bind_group, &[]);
-        if let Some(r) = region {
-            let x0 = r.x0.min(self.width);
-            let y0 = r.y0.min(self.height);
-            let (w, h) = (
-                r.x1.min(self.width).saturating_sub(x0),
-                r.y1.min(self.height).saturating_sub(y0),
-            );
-            if w == 0 || h == 0 {
-                return;
-            }
-            pass.set_scissor_rect(x0, y0, w, h);
+        if !self.set_scissor(pass, region) {
+            return;
         }
         let mut bound: Option<*const wgpu::RenderPipeline> = None;
         for (k, inst) in draw.instances.iter().enumerate() {
@@ -799,6 +794,17 @@ impl Renderer {
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..mesh.count, 0, 0..1);
         }
+    }
+
+    /// Sets `region` (clipped to the target; `None`: the whole target) as `pass`'s
+    /// scissor rectangle; false when it holds no pixels (nothing is to be drawn).
+    fn set_scissor(&self, pass: &mut wgpu::RenderPass<'_>, region: Option<PixelRect>) -> bool {
+        let r = PixelRect::within(region, self.width, self.height);
+        let (w, h) = (r.x1 - r.x0, r.y1 - r.y0);
+        if w > 0 && h > 0 && region.is_some() {
+            pass.set_scissor_rect(r.x0, r.y0, w, h);
+        }
+        w > 0 && h > 0
     }
 
     /// Checks `draw` for `camera` and uploads its instances and globals.

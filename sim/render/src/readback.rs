@@ -89,24 +89,6 @@ impl Readback {
         Ok(img)
     }
 
-    /// `region` clipped to this size (`None`: all of it).
-    fn clip(&self, region: Option<PixelRect>) -> PixelRect {
-        match region {
-            None => PixelRect {
-                x0: 0,
-                y0: 0,
-                x1: self.width,
-                y1: self.height,
-            },
-            Some(r) => PixelRect {
-                x0: r.x0.min(self.width),
-                y0: r.y0.min(self.height),
-                x1: r.x1.min(self.width),
-                y1: r.y1.min(self.height),
-            },
-        }
-    }
-
     /// An image of this size in `fill`.
     fn fill_image(&self, fill: [u8; 4]) -> RgbaImage {
         let mut img = RgbaImage::new(self.width, self.height);
@@ -167,8 +149,8 @@ pub fn read_all_in<const N: usize>(
     {
         return Err(RenderError::Map("readbacks of different sizes".into()));
     }
-    let r = first.clip(region);
-    let (rw, rh) = (r.x1.saturating_sub(r.x0), r.y1.saturating_sub(r.y0));
+    let r = PixelRect::within(region, first.width, first.height);
+    let (rw, rh) = (r.x1 - r.x0, r.y1 - r.y0);
     if rw == 0 || rh == 0 {
         // Nothing to copy; the work already in `encoder` still runs.
         let index = queue.submit(Some(encoder.finish()));

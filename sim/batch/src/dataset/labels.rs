@@ -86,7 +86,7 @@ pub fn tire_ids_in(img: &RgbaImage, region: Option<PixelRect>) -> Vec<Option<u8>
         }
     };
     let (w, h) = img.dimensions();
-    let r = clip(region, w, h);
+    let r = PixelRect::within(region, w, h);
     if r.x0 == 0 && r.y0 == 0 && r.x1 == w && r.y1 == h {
         return img.as_raw().chunks_exact(4).map(id).collect();
     }
@@ -101,27 +101,6 @@ pub fn tire_ids_in(img: &RgbaImage, region: Option<PixelRect>) -> Vec<Option<u8>
     out
 }
 
-/// `region` clipped to a `w × h` image (`None`: the whole image).
-fn clip(region: Option<PixelRect>, w: u32, h: u32) -> PixelRect {
-    match region {
-        None => PixelRect {
-            x0: 0,
-            y0: 0,
-            x1: w,
-            y1: h,
-        },
-        Some(r) => {
-            let (x1, y1) = (r.x1.min(w), r.y1.min(h));
-            PixelRect {
-                x0: r.x0.min(x1),
-                y0: r.y0.min(y1),
-                x1,
-                y1,
-            }
-        }
-    }
-}
-
 /// The pixels (x, y, row-major index) of `region` (clipped to `w × h`; `None`: all),
 /// row by row.
 fn region_pixels(
@@ -129,7 +108,7 @@ fn region_pixels(
     w: u32,
     h: u32,
 ) -> impl Iterator<Item = (usize, usize, usize)> {
-    let r = clip(region, w, h);
+    let r = PixelRect::within(region, w, h);
     let w = w as usize;
     (r.y0 as usize..r.y1 as usize)
         .flat_map(move |y| (r.x0 as usize..r.x1 as usize).map(move |x| (x, y, y * w + x)))

@@ -5,7 +5,9 @@ use controller::camera::Camera;
 use controller::vision::PixelRect;
 use image::RgbaImage;
 
-use super::{ColourTarget, DrawList, NEAR_MM, PatternKind, READBACK_TIMEOUT, Renderer};
+use super::{
+    ColourTarget, DrawList, NEAR_MM, PatternKind, READBACK_TIMEOUT, Renderer, background_bytes,
+};
 use crate::error::RenderError;
 
 /// Whether an instance of a mesh with these box `corners` under `model` (mesh → camera
@@ -106,19 +108,10 @@ impl Renderer {
             ];
             let mut pass = self.begin_pass(&mut encoder, &targets, !scissored);
             let n_tires = tires.instances.len();
-            if let Some(r) = region {
-                let x0 = r.x0.min(self.width);
-                let y0 = r.y0.min(self.height);
-                let (w, h) = (
-                    r.x1.min(self.width).saturating_sub(x0),
-                    r.y1.min(self.height).saturating_sub(y0),
-                );
-                if w > 0 && h > 0 {
-                    pass.set_scissor_rect(x0, y0, w, h);
-                    pass.set_pipeline(&self.clear_ids);
-                    pass.set_bind_group(0, &self.bind_group, &[]);
-                    pass.draw(0..3, 0..1);
-                }
+            if scissored && self.set_scissor(&mut pass, region) {
+                pass.set_pipeline(&self.clear_ids);
+                pass.set_bind_group(0, &self.bind_group, &[]);
+                pass.draw(0..3, 0..1);
             }
             self.draw_instances(&mut pass, camera, &all, region, |k, _| {
                 if k < n_tires {
@@ -128,9 +121,6 @@ impl Renderer {
                 }
             });
         }
-        let bg = all
-            .background
-            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
         crate::readback::read_all_in(
             &self.device,
             &self.queue,
@@ -140,7 +130,7 @@ impl Renderer {
                 (&second.readback, &second.texture),
             ],
             region,
-            [bg[0], bg[1], bg[2], 255],
+            background_bytes(all.background),
             READBACK_TIMEOUT,
         )
     }
