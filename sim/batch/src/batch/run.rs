@@ -323,17 +323,13 @@ pub fn run_batch_counted(
     let file = Mutex::new(file);
     let bar = &opts.progress;
     bar.start("runs", todo_len);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .map_err(|e| BatchError::Option(format!("--jobs {jobs}: {e}")))?;
     // The first write error stops the batch: no run starts after it (those running on
     // other jobs finish, and their lines are not written), and it is the error returned.
     let first_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
     let stopped = std::sync::atomic::AtomicBool::new(false);
     let ran = AtomicUsize::new(0);
     let recorded = AtomicUsize::new(0);
-    let _ = pool.install(|| {
+    let pooled = on_joined_pool(jobs, || {
         todo.par_bridge().try_for_each_init(
             || None::<FrameSource>,
             |source, k| {
@@ -372,6 +368,7 @@ pub fn run_batch_counted(
         )
     });
     bar.finish();
+    let _ = pooled.map_err(|e| BatchError::Option(format!("--jobs {jobs}: {e}")))?;
     if let Some(e) = first_error.into_inner().ok().flatten() {
         let (ran, recorded) = (ran.into_inner(), recorded.into_inner());
         return Err(io_err(
@@ -389,4 +386,74 @@ pub fn run_batch_counted(
         write_summary(&opts.out, &manifest, &runs)?,
         ran.into_inner(),
     ))
+}
+
+/// Runs `work` on a pool of `jobs` threads and returns once every one of them has
+/// ended, its thread-exit clean-up included (each is joined, not only told to stop).
+///
+/// A rayon pool's threads end on their own after the pool is dropped. A batch's threads
+/// hold GL contexts (Mesa's EGL and llvmpipe): if one is still in its thread-exit
+/// clean-up when the process exits, that clean-up and the libraries' destructors race,
+/// and glibc aborts on the corrupted heap ("corrupted size vs. prev_size in fastbins",
+/// about 1 batch in 50 under load). Joining them first leaves nothing to race.
+pub(crate) fn on_joined_pool<R: Send>(
+    jobs: usize,
+    work: impl FnOnce() -> R + Send,
+) -> Result<R, rayon::ThreadPoolBuildError> {
+    let mut threads = Vec::with_capacity(jobs);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .spawn_handler(|thread| {
+            let mut b = std::thread::Builder::new();
+            if let Some(name) = thread.name() {
+                b = b.name(name.to_owned());
+            }
+            if let Some(size) = thread.stack_size() {
+                b = b.stack_size(size);
+            }
+            threads.push(b.spawn(move || thread.run())?);
+            Ok(())
+        })
+        .build()?;
+    let out = pool.install(work);
+    drop(pool);
+    for t in threads {
+        // A pool thread runs jobs under rayon's own panic handling: it returns.
+        let _ = t.join();
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::on_joined_pool;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    static ENDED: AtomicUsize = AtomicUsize::new(0);
+
+    /// Counts, at thread exit, the threads that touched it.
+    struct AtExit;
+    impl Drop for AtExit {
+        fn drop(&mut self) {
+            // Late in the thread's exit, as a GL library's own clean-up would be.
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            ENDED.fetch_add(1, Ordering::SeqCst);
+        }
+    }
+    thread_local!(static MARK: AtExit = const { AtExit });
+
+    #[test]
+    fn a_joined_pool_returns_after_its_threads_exit_clean_up() {
+        let jobs = 3;
+        let ran = on_joined_pool(jobs, || {
+            rayon::broadcast(|ctx| {
+                MARK.with(|_| ());
+                ctx.index()
+            })
+        })
+        .expect("the pool is built");
+        assert_eq!(ran, (0..jobs).collect::<Vec<_>>());
+        // Every pool thread's thread-local destructor has run to its end.
+        assert_eq!(ENDED.load(Ordering::SeqCst), jobs);
+    }
 }

@@ -448,6 +448,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
             });
         }
         drop(io_tx);
+        let mut render_threads = Vec::with_capacity(sources.len());
         for mut source in sources {
             let tx = tx.clone();
             let (frame_ms, rendered, next_frame, render_error, stopped, done) = (
@@ -458,7 +459,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                 &stopped,
                 &done,
             );
-            s.spawn(move || {
+            render_threads.push(s.spawn(move || {
                 let mut render_all = || -> Result<(), DatasetError> {
                     loop {
                         if stopped.load(Ordering::SeqCst) {
@@ -523,9 +524,16 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                         w.get_or_insert(e);
                     }
                 }
-            });
+            }));
         }
         drop(tx);
+        // Joined, not only finished: a render thread's GL clean-up at thread exit must
+        // not race the process's exit (see `batch::run::on_joined_pool`).
+        for t in render_threads {
+            if let Err(panic) = t.join() {
+                std::panic::resume_unwind(panic);
+            }
+        }
         Ok(())
     });
     // Every thread is joined: a render thread's error is the run's.
