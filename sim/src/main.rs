@@ -60,6 +60,10 @@ enum Command {
     /// Paired runs with prediction on and off on the same seeds: table, paired
     /// difference with its interval, McNemar's test, a Fig. 16-style plot.
     Compare(CompareArgs),
+    /// A batch's worker process (started by `docksim batch --jobs N`, not by hand): reads
+    /// its spec and run indices on standard input, writes run lines on standard output.
+    #[command(name = "batch-worker", hide = true)]
+    BatchWorker,
 }
 
 fn main() -> ExitCode {
@@ -84,5 +88,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Batch(args) => cli::batch::run(args),
         Command::Merge(args) => cli::merge::run(args),
         Command::Compare(args) => cli::compare::run(args),
+        Command::BatchWorker => Ok(sim::batch::serve_worker(
+            std::io::stdin().lock(),
+            std::io::stdout().lock(),
+        )?),
     }
 }

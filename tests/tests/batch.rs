@@ -18,6 +18,7 @@ fn opts(out: PathBuf, runs: u64, jobs: usize, shard: (u64, u64)) -> BatchOptions
         prediction: None,
         progress: Default::default(),
         whole_frames: false,
+        workers: Default::default(),
     }
 }
 

@@ -39,7 +39,10 @@ pub struct BatchArgs {
 /// Runs (or resumes) the batch and prints a one-line summary.
 pub fn run(args: BatchArgs) -> Result<()> {
     let s = args.predictor.apply(args.scene.load()?);
-    let MonteCarloArgs { seed, jobs, out } = args.mc;
+    let workers = args.mc.workers();
+    let MonteCarloArgs {
+        seed, jobs, out, ..
+    } = args.mc;
     let opts = sim::batch::BatchOptions {
         runs: args.runs,
         seed,
@@ -49,6 +52,7 @@ pub fn run(args: BatchArgs) -> Result<()> {
         prediction: OnOff::flag(args.prediction),
         progress: terminal_progress(),
         whole_frames: args.whole_frames,
+        workers,
     };
     let started = Instant::now();
     let (summary, ran) = sim::batch::run_batch_counted(&s, &opts)?;

@@ -30,9 +30,34 @@ pub struct MonteCarloArgs {
     /// Parallel jobs.
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    /// How the jobs run: worker processes of this binary (each with its own llvmpipe
+    /// rasterizer: faster) or threads of one process. The runs are the same either way.
+    #[arg(long, value_enum, default_value_t = JobsAs::Processes)]
+    pub jobs_as: JobsAs,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// `--jobs-as`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JobsAs {
+    /// Worker processes (`docksim batch-worker`), at `--jobs` 2 or more.
+    Processes,
+    /// Threads of this process.
+    Threads,
+}
+
+impl MonteCarloArgs {
+    /// Where the batch's jobs run.
+    pub fn workers(&self) -> sim::batch::Workers {
+        match std::env::current_exe() {
+            Ok(exe) if self.jobs > 1 && self.jobs_as == JobsAs::Processes => {
+                sim::batch::Workers::Processes(exe)
+            }
+            _ => sim::batch::Workers::Threads,
+        }
+    }
 }
 
 /// `--predictor`, which `run` and `batch` share.

@@ -19,7 +19,10 @@ pub struct CompareArgs {
 /// Runs the pairs, writes the comparison and prints a one-line summary.
 pub fn run(args: CompareArgs) -> Result<()> {
     let s = args.scene.load()?;
-    let MonteCarloArgs { seed, jobs, out } = args.mc;
+    let workers = args.mc.workers();
+    let MonteCarloArgs {
+        seed, jobs, out, ..
+    } = args.mc;
     let opts = sim::batch::BatchOptions {
         runs: args.runs,
         seed,
@@ -29,6 +32,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
         prediction: None,
         progress: terminal_progress(),
         whole_frames: false,
+        workers,
     };
     let r = sim::batch::compare(&s, &opts)?;
     println!(

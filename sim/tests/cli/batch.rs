@@ -308,3 +308,83 @@ fn writers_refuse_special_files() {
         );
     }
 }
+
+/// `--jobs 2` runs on two worker processes (`docksim batch-worker`): the same lines,
+/// byte for byte but for the wall time, and the same summary as threads and one job.
+#[test]
+fn worker_processes_write_the_runs_that_threads_and_one_job_write() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let scene = short_scene(dir.path());
+    let lines = |name: &str, jobs: &str, jobs_as: &str| {
+        let out = dir.path().join(name);
+        let o = docksim(&[
+            "batch",
+            &scene,
+            "--runs",
+            "6",
+            "--seed",
+            "3",
+            "--jobs",
+            jobs,
+            "--jobs-as",
+            jobs_as,
+            "--out",
+            &s(&out),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(!err.contains("threads of this process instead"), "{err}");
+        let text = String::from_utf8(read_bytes(&out.join("runs.jsonl"))).expect("utf-8");
+        let mut v: Vec<String> = text
+            .lines()
+            .map(|l| {
+                let cut = l.find(",\"wall_s\"").expect("a wall time");
+                let end = l[cut + 1..].find(',').map_or(l.len(), |e| cut + 1 + e);
+                format!("{}{}", &l[..cut], &l[end..])
+            })
+            .collect();
+        v.sort();
+        (v, read_bytes(&out.join("summary.json")))
+    };
+    let processes = lines("p", "2", "processes");
+    let threads = lines("t", "2", "threads");
+    let one = lines("o", "1", "processes");
+    assert_eq!(processes.0.len(), 6);
+    assert_eq!(processes, threads);
+    assert_eq!(processes, one);
+}
+
+/// A worker that is not a docksim worker (here `/bin/false`) stops the batch with the
+/// reason, and the folder resumes.
+#[test]
+fn a_failing_worker_process_stops_the_batch_resumably() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let scene = sim::Scene::load(&root().join(short_scene(dir.path()))).expect("scene");
+    let out = dir.path().join("b");
+    let opts = sim::batch::BatchOptions {
+        runs: 3,
+        seed: 1,
+        jobs: 2,
+        out: out.clone(),
+        shard: (0, 1),
+        prediction: None,
+        progress: Default::default(),
+        whole_frames: false,
+        workers: sim::batch::Workers::Processes("/bin/false".into()),
+    };
+    let err = sim::batch::run_batch(&scene, &opts)
+        .expect_err("no worker")
+        .to_string();
+    assert!(
+        err.contains("the worker process ended before sending run")
+            || err.contains("cannot send the worker its spec"),
+        "{err}"
+    );
+    assert!(err.contains("resumed into"), "{err}");
+    let opts = sim::batch::BatchOptions {
+        workers: sim::batch::Workers::Threads,
+        ..opts
+    };
+    let summary = sim::batch::run_batch(&scene, &opts).expect("resumed");
+    assert_eq!(summary.runs, 3);
+}

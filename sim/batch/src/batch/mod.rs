@@ -26,6 +26,7 @@ mod shard;
 mod stats;
 #[cfg(test)]
 mod tests;
+mod worker;
 
 use std::path::{Path, PathBuf};
 
@@ -38,6 +39,7 @@ pub use merge::{merge, merge_with};
 pub use run::{RunLine, run_batch, run_batch_counted, run_one};
 pub use shard::{shard_from, shard_from_env};
 pub use stats::{Quantiles, Summary, mcnemar_exact, summary, wilson};
+pub use worker::{WORKER_COMMAND, WorkerSpec, Workers, serve as serve_worker};
 
 /// Why a batch could not run or merge.
 #[derive(Debug, thiserror::Error)]
@@ -138,6 +140,9 @@ pub struct BatchOptions {
     /// Develop every frame whole ([`crate::episode::EpisodeOptions::whole_frames`]): the same runs,
     /// slower.
     pub whole_frames: bool,
+    /// Where the jobs run: threads of this process, or worker processes of a docksim
+    /// binary (the CLI's choice at `--jobs` 2 or more; see [`Workers`]).
+    pub workers: Workers,
 }
 
 /// The simulated testbed's version, bumped whenever the same scene and seed would give

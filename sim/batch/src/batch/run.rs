@@ -4,7 +4,7 @@
 use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -12,6 +12,7 @@ use serde_json::Value;
 
 use super::manifest::{lock_folder, read_manifest, read_runs};
 use super::stats::write_summary;
+use super::worker::{WorkerProcess, WorkerSpec, Workers};
 use super::{
     BatchError, BatchOptions, JOBS_PER_CORE, MAX_RUNS, MODEL_VERSION, Manifest, Summary, draw_run,
     io_err, max_jobs, path_err, run_seed, scene_hash,
@@ -326,49 +327,86 @@ pub fn run_batch_counted(
     // The first write error stops the batch: no run starts after it (those running on
     // other jobs finish, and their lines are not written), and it is the error returned.
     let first_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
-    let stopped = std::sync::atomic::AtomicBool::new(false);
+    let stopped = AtomicBool::new(false);
     let ran = AtomicUsize::new(0);
     let recorded = AtomicUsize::new(0);
-    let pooled = on_joined_pool(jobs, || {
-        todo.par_bridge().try_for_each_init(
-            || None::<FrameSource>,
-            |source, k| {
-                if stopped.load(Ordering::SeqCst) {
-                    return Err(());
-                }
-                let line = run_one(
-                    scene,
-                    opts.seed,
-                    k,
-                    opts.prediction,
-                    opts.whole_frames,
-                    source,
+    // A run's line, written whole (newline included) in one write; `Err` stops the batch.
+    // `text` is `line` as JSON: a worker process's own text, never parsed and written
+    // again (serde_json's parser may round a float's last digit).
+    let record = |line: &RunLine, text: String| -> Result<(), ()> {
+        ran.fetch_add(1, Ordering::Relaxed);
+        let mut text = text;
+        text.push('\n');
+        let Ok(mut f) = file.lock() else {
+            return Err(());
+        };
+        if stopped.load(Ordering::SeqCst) {
+            return Err(());
+        }
+        if let Err(e) = f.write_all(text.as_bytes()).and_then(|()| f.flush()) {
+            stopped.store(true, Ordering::SeqCst);
+            if let Ok(mut w) = first_error.lock() {
+                w.get_or_insert(e);
+            }
+            return Err(());
+        }
+        recorded.fetch_add(1, Ordering::Relaxed);
+        bar.advance(1, &line.outcome);
+        Ok(())
+    };
+    let spec = WorkerSpec {
+        model_version: MODEL_VERSION,
+        scene: scene.clone(),
+        master: opts.seed,
+        prediction: opts.prediction,
+        whole_frames: opts.whole_frames,
+    };
+    let processes = match &opts.workers {
+        Workers::Processes(exe) if jobs > 1 => {
+            let exact = spec.reaches_a_worker_exactly();
+            if !exact {
+                eprintln!(
+                    "docksim: some of the scene's numbers would reach a worker process rounded (JSON): the {jobs} jobs run as threads of this process instead"
                 );
-                ran.fetch_add(1, Ordering::Relaxed);
-                // The whole line, newline included, in one write.
-                let mut text = serde_json::to_string(&line).unwrap_or_default();
-                text.push('\n');
-                let Ok(mut f) = file.lock() else {
-                    return Err(());
-                };
-                if stopped.load(Ordering::SeqCst) {
-                    return Err(());
-                }
-                if let Err(e) = f.write_all(text.as_bytes()).and_then(|()| f.flush()) {
-                    stopped.store(true, Ordering::SeqCst);
-                    if let Ok(mut w) = first_error.lock() {
-                        w.get_or_insert(e);
-                    }
-                    return Err(());
-                }
-                recorded.fetch_add(1, Ordering::Relaxed);
-                bar.advance(1, &line.outcome);
-                Ok(())
-            },
-        )
-    });
+            }
+            Some(exe).filter(|_| exact)
+        }
+        _ => None,
+    };
+    let worker_error = match processes {
+        Some(exe) => run_on_processes(exe, &spec, jobs, todo, &stopped, &record),
+        None => {
+            let pooled = on_joined_pool(jobs, || {
+                todo.par_bridge().try_for_each_init(
+                    || None::<FrameSource>,
+                    |source, k| {
+                        if stopped.load(Ordering::SeqCst) {
+                            return Err(());
+                        }
+                        let line = run_one(
+                            scene,
+                            opts.seed,
+                            k,
+                            opts.prediction,
+                            opts.whole_frames,
+                            source,
+                        );
+                        record(&line, serde_json::to_string(&line).unwrap_or_default())
+                    },
+                )
+            });
+            pooled.err().map(|e| format!("--jobs {jobs}: {e}"))
+        }
+    };
     bar.finish();
-    let _ = pooled.map_err(|e| BatchError::Option(format!("--jobs {jobs}: {e}")))?;
+    if let Some(reason) = worker_error {
+        let (ran, recorded) = (ran.load(Ordering::SeqCst), recorded.load(Ordering::SeqCst));
+        return Err(BatchError::Option(format!(
+            "{reason}: the batch stopped after {ran} runs this time ({recorded} recorded; \
+             every run not recorded is run when the batch is resumed into {})",
+            opts.out.display()
+        )));
+    }
     if let Some(e) = first_error.into_inner().ok().flatten() {
         let (ran, recorded) = (ran.into_inner(), recorded.into_inner());
         return Err(io_err(
@@ -386,6 +424,66 @@ pub fn run_batch_counted(
         write_summary(&opts.out, &manifest, &runs)?,
         ran.into_inner(),
     ))
+}
+
+/// Runs the `todo` runs on `jobs` worker processes of `exe` ([`super::worker`]), each
+/// line recorded as it comes; the first worker failure stops the batch and is returned.
+fn run_on_processes(
+    exe: &std::path::Path,
+    spec: &WorkerSpec,
+    jobs: usize,
+    todo: impl Iterator<Item = u64> + Send,
+    stopped: &AtomicBool,
+    record: &(impl Fn(&RunLine, String) -> Result<(), ()> + Sync),
+) -> Option<String> {
+    let spec = match serde_json::to_string(spec) {
+        Ok(s) => s,
+        Err(e) => return Some(format!("the batch's worker spec: {e}")),
+    };
+    let todo = Mutex::new(todo);
+    let failure: Mutex<Option<String>> = Mutex::new(None);
+    let fail = |reason: String| {
+        stopped.store(true, Ordering::SeqCst);
+        if let Ok(mut f) = failure.lock() {
+            f.get_or_insert(reason);
+        }
+    };
+    std::thread::scope(|s| {
+        let threads: Vec<_> = (0..jobs)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut worker = match WorkerProcess::start(exe, &spec) {
+                        Ok(w) => w,
+                        Err(e) => return fail(e),
+                    };
+                    loop {
+                        if stopped.load(Ordering::SeqCst) {
+                            return;
+                        }
+                        let next = todo.lock().ok().and_then(|mut t| t.next());
+                        let Some(k) = next else { break };
+                        match worker.run(k) {
+                            Ok((line, text)) => {
+                                if record(&line, text).is_err() {
+                                    return;
+                                }
+                            }
+                            Err(e) => return fail(e),
+                        }
+                    }
+                    if let Err(e) = worker.finish() {
+                        fail(e);
+                    }
+                })
+            })
+            .collect();
+        for t in threads {
+            if let Err(panic) = t.join() {
+                std::panic::resume_unwind(panic);
+            }
+        }
+    });
+    failure.into_inner().ok().flatten()
 }
 
 /// Runs `work` on a pool of `jobs` threads and returns once every one of them has
