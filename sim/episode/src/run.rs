@@ -89,6 +89,10 @@ pub struct EpisodeOptions {
     /// region the controller says it will read: slower, and the same episode (for
     /// checking that, `docksim batch --whole-frames`).
     pub whole_frames: bool,
+    /// The caller has already passed this scene, with `seed` applied, through the scene
+    /// check ([`check`]; a batch's draw does): it is not run again. `false`
+    /// (the default): the episode checks the scene first.
+    pub scene_checked: bool,
 }
 
 /// Why an episode could not run (its outcome, whatever it is, is not an error).
@@ -227,7 +231,9 @@ fn prepare(
     {
         e.seed = seed;
     }
-    check(&scene)?;
+    if !opts.scene_checked {
+        check(&scene)?;
+    }
     // The source may have served another scene (a batch worker): this run's camera
     // effects, mount and the default style, so that a run's frames never depend on the
     // runs before it.

@@ -165,6 +165,8 @@ fn fig16(scene: &Scene, opts: &BatchOptions) -> Result<(), BatchError> {
             mount_error: rd.mount_error,
             encoder_sigma_mm: rd.encoder_sigma_mm,
             whole_frames: opts.whole_frames,
+            // `draw_run` has just checked `s`, whose episode seed is `seed`.
+            scene_checked: true,
         };
         let rec = run_episode_with(&s, &o, &mut source)
             .map_err(|e| BatchError::Option(format!("run 0 for the plot: {e}")))?;

@@ -149,6 +149,8 @@ pub fn run_one(
         mount_error: rd.mount_error,
         encoder_sigma_mm: rd.encoder_sigma_mm,
         whole_frames,
+        // `draw_run` has just checked `s`, whose episode seed is `seed`.
+        scene_checked: true,
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         run_episode_with(&s, &opts, src)
