@@ -376,7 +376,11 @@ pub fn run_batch_counted(
         _ => None,
     };
     let worker_error = match processes {
-        Some(exe) => run_on_processes(exe, &spec, jobs, todo, &stopped, &record),
+        Some(exe) => {
+            // No more workers than runs to make (none when the batch is complete).
+            let workers = usize::try_from(todo_len).map_or(jobs, |n| n.min(jobs));
+            run_on_processes(exe, &spec, workers, todo, &stopped, &record)
+        }
         None => {
             let pooled = on_joined_pool(jobs, || {
                 todo.par_bridge().try_for_each_init(
