@@ -118,5 +118,33 @@ fn testbed(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, render, testbed);
+/// The pixel noise of one 1280 × 1024 RGB frame, drawn in the camera effects' 512-pixel
+/// chunks: each chunk with a fresh working memory (`fill`) or with one kept (`fill_with`).
+fn noise(c: &mut Criterion) {
+    use sim::render::effects::noise::{NoiseField, NoiseScratch};
+    let field = NoiseField::new(7);
+    let mut z = vec![0.0f32; 3 * 512];
+    let chunks = 1280 * 1024 / 512;
+    let mut g = c.benchmark_group("noise");
+    g.bench_function("frame_1280x1024_fill", |b| {
+        b.iter(|| {
+            for k in 0..chunks {
+                field.fill(black_box(3 * 512 * k as u32), &mut z);
+            }
+            black_box(z[0])
+        })
+    });
+    let mut scratch = NoiseScratch::default();
+    g.bench_function("frame_1280x1024_fill_with", |b| {
+        b.iter(|| {
+            for k in 0..chunks {
+                field.fill_with(black_box(3 * 512 * k as u32), &mut z, &mut scratch);
+            }
+            black_box(z[0])
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, render, testbed, noise);
 criterion_main!(benches);

@@ -308,10 +308,14 @@ fn add_noise(rgb: &mut [[f32; 3]], field: NoiseField, sigma: f32) {
 }
 
 /// Scratch per thread of [`finish_run`]: a chunk's samples and what each byte gets added.
-type FinishScratch = (Vec<f32>, Vec<f32>);
+type FinishScratch = (Vec<f32>, Vec<f32>, Box<noise::NoiseScratch>);
 
 fn finish_scratch() -> FinishScratch {
-    (vec![0.0; 3 * CHUNK_PX], vec![0.0; 4 * CHUNK_PX])
+    (
+        vec![0.0; 3 * CHUNK_PX],
+        vec![0.0; 4 * CHUNK_PX],
+        Box::default(),
+    )
 }
 
 /// Pixels `first_px..` (row-major index in the frame) of the finished frame into `o`, from
@@ -320,7 +324,7 @@ fn finish_scratch() -> FinishScratch {
 /// the RGBA layout so that one branch-free loop over the bytes vectorises. A pixel's value
 /// depends on its index alone, not on where a run starts.
 fn finish_run(
-    (z, add): &mut FinishScratch,
+    (z, add, scratch): &mut FinishScratch,
     o: &mut [u8],
     s: &[u8],
     first_px: usize,
@@ -337,7 +341,7 @@ fn finish_run(
         let add = &mut add[..4 * px];
         if let Some((field, sigma)) = noise {
             let z = &mut z[..3 * px];
-            field.fill(noise::sample_index(first_px + k * CHUNK_PX, 0), z);
+            field.fill_with(noise::sample_index(first_px + k * CHUNK_PX, 0), z, scratch);
             for (a, z) in add.chunks_exact_mut(4).zip(z.chunks_exact(3)) {
                 a.copy_from_slice(&[sigma * z[0], sigma * z[1], sigma * z[2], 255.0]);
             }

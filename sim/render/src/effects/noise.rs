@@ -135,6 +135,28 @@ fn normal_from_bits(h: u32) -> f32 {
 /// Samples drawn together by [`NoiseField::fill`].
 const BLOCK: usize = 1024;
 
+/// The working memory of [`NoiseField::fill_with`]: a block's hashes and its tail
+/// samples. Each call writes every entry it reads, so what a call leaves in it never
+/// reaches another call's samples.
+#[derive(Debug, Clone)]
+pub struct NoiseScratch {
+    h: [u32; BLOCK],
+    tails: [u16; BLOCK],
+    th: [u32; BLOCK],
+    tz: [f32; BLOCK],
+}
+
+impl Default for NoiseScratch {
+    fn default() -> Self {
+        Self {
+            h: [0; BLOCK],
+            tails: [0; BLOCK],
+            th: [0; BLOCK],
+            tz: [0.0; BLOCK],
+        }
+    }
+}
+
 /// One frame's noise field: standard normal samples indexed by a counter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NoiseField {
@@ -173,6 +195,12 @@ impl NoiseField {
     /// the hashes and the list of tail samples, the central values of the whole block
     /// (vectorised), then the tails.
     pub fn fill(&self, first: u32, out: &mut [f32]) {
+        self.fill_with(first, out, &mut NoiseScratch::default());
+    }
+
+    /// [`Self::fill`] with the caller's working memory, kept from call to call: a call
+    /// then zeroes none (14 kB, as much memory as 3 500 samples fill).
+    pub fn fill_with(&self, first: u32, out: &mut [f32], scratch: &mut NoiseScratch) {
         let mut out = out;
         let mut first = first;
         if first % 2 == 1 && !out.is_empty() {
@@ -180,10 +208,7 @@ impl NoiseField {
             out = &mut out[1..];
             first = first.wrapping_add(1);
         }
-        let mut h = [0u32; BLOCK];
-        let mut tails = [0u16; BLOCK];
-        let mut th = [0u32; BLOCK];
-        let mut tz = [0.0f32; BLOCK];
+        let NoiseScratch { h, tails, th, tz } = scratch;
         for (b, block) in out.chunks_mut(BLOCK).enumerate() {
             let start = first.wrapping_add((b * BLOCK) as u32);
             let h = &mut h[..block.len()];
