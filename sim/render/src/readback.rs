@@ -119,15 +119,25 @@ impl Readback {
             return RgbaImage::from_raw(self.width, self.height, pixels)
                 .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()));
         }
-        let mut img = self.fill_image(fill);
+        // Each byte written once, in order: the background rows above, the region's rows
+        // between their background margins, the background rows below.
         let stride = (self.width * BYTES_PER_TEXEL) as usize;
         let at = (r.x0 * BYTES_PER_TEXEL) as usize;
-        let out: &mut [u8] = &mut img;
-        for (y, src) in mapped.chunks_exact(padded_row as usize).enumerate() {
-            let o = (r.y0 as usize + y) * stride + at;
-            out[o..o + row].copy_from_slice(&src[..row]);
+        let background: Vec<u8> = fill.repeat(self.width as usize);
+        let mut pixels = Vec::with_capacity(stride * self.height as usize);
+        for _ in 0..r.y0 {
+            pixels.extend_from_slice(&background);
         }
-        Ok(img)
+        for src in mapped.chunks_exact(padded_row as usize).take(rh as usize) {
+            pixels.extend_from_slice(&background[..at]);
+            pixels.extend_from_slice(&src[..row]);
+            pixels.extend_from_slice(&background[at + row..]);
+        }
+        for _ in r.y0 + rh..self.height {
+            pixels.extend_from_slice(&background);
+        }
+        RgbaImage::from_raw(self.width, self.height, pixels)
+            .ok_or_else(|| RenderError::Map("the buffer is smaller than the region".into()))
     }
 }
 
