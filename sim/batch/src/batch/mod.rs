@@ -55,6 +55,9 @@ pub enum BatchError {
     /// A bad option.
     #[error("{0}")]
     Option(String),
+    /// A worker process (or the pool of threads) failed: the batch stopped, resumable.
+    #[error("{0}")]
+    Worker(String),
     /// Folders that cannot be merged.
     #[error("cannot merge: {0}")]
     Merge(String),

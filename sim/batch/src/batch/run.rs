@@ -407,7 +407,7 @@ pub fn run_batch_counted(
     bar.finish();
     if let Some(reason) = worker_error {
         let (ran, recorded) = (ran.load(Ordering::SeqCst), recorded.load(Ordering::SeqCst));
-        return Err(BatchError::Option(format!(
+        return Err(BatchError::Worker(format!(
             "{reason}: the batch stopped after {ran} runs this time ({recorded} recorded; \
              every run not recorded is run when the batch is resumed into {})",
             opts.out.display()

@@ -100,7 +100,7 @@ fn read_line(input: &mut impl BufRead, max: u64, what: &str) -> Result<Option<St
 /// Serves as a worker: reads the spec and then run indices from `input`, writes each
 /// run's line to `output` (`docksim batch-worker` on its standard input and output).
 pub fn serve(mut input: impl BufRead, mut output: impl Write) -> Result<(), BatchError> {
-    let bad = |reason: String| BatchError::Option(format!("batch worker: {reason}"));
+    let bad = |reason: String| BatchError::Worker(format!("batch worker: {reason}"));
     let spec = read_line(&mut input, MAX_SPEC_LINE, "spec line")
         .map_err(bad)?
         .ok_or_else(|| bad("no spec line on the standard input".into()))?;
