@@ -310,7 +310,9 @@ fn writers_refuse_special_files() {
 }
 
 /// `--jobs 2` runs on two worker processes (`docksim batch-worker`): the same lines,
-/// byte for byte but for the wall time, and the same summary as threads and one job.
+/// byte for byte but for the wall time, and the same summary as threads and one job. On a
+/// machine of at most two cores (CI's) the two workers also draw with llvmpipe inline
+/// (`INLINE_RASTER`), so this holds that its pixels are the threaded rasterizer's.
 #[test]
 fn worker_processes_write_the_runs_that_threads_and_one_job_write() {
     let dir = tempfile::tempdir().expect("tmp");

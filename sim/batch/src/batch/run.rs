@@ -446,6 +446,8 @@ fn run_on_processes(
         Ok(s) => s,
         Err(e) => return Some(format!("the batch's worker spec: {e}")),
     };
+    let inline_raster =
+        jobs >= std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let todo = Mutex::new(todo);
     let failure: Mutex<Option<String>> = Mutex::new(None);
     let fail = |reason: String| {
@@ -458,7 +460,7 @@ fn run_on_processes(
         let threads: Vec<_> = (0..jobs)
             .map(|_| {
                 s.spawn(|| {
-                    let mut worker = match WorkerProcess::start(exe, &spec) {
+                    let mut worker = match WorkerProcess::start(exe, &spec, inline_raster) {
                         Ok(w) => w,
                         Err(e) => return fail(e),
                     };

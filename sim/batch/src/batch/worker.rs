@@ -41,6 +41,14 @@ pub enum Workers {
 /// The subcommand that makes a docksim binary a worker.
 pub const WORKER_COMMAND: &str = "batch-worker";
 
+/// The environment a worker gets when the workers are at least as many as the cores:
+/// Mesa's llvmpipe then rasterizes on the calling thread instead of its own threads
+/// (`LP_NUM_THREADS=0`). Each worker process has its own llvmpipe, and by default each
+/// starts a rasterizer thread per core: with every core already running a worker, those
+/// threads only add hand-overs. The pixels are the same (llvmpipe's tiles are drawn the
+/// same whichever thread draws them); the figures are in the README.
+pub const INLINE_RASTER: (&str, &str) = ("LP_NUM_THREADS", "0");
+
 /// The longest spec line a worker reads (a scene is a few kB).
 const MAX_SPEC_LINE: u64 = 16 << 20;
 /// The longest index line a worker reads, and run line the parent reads.
@@ -150,9 +158,15 @@ pub(crate) struct WorkerProcess {
 }
 
 impl WorkerProcess {
-    /// Starts `exe batch-worker` and sends it `spec`.
-    pub(crate) fn start(exe: &Path, spec: &str) -> Result<Self, String> {
-        let mut child = Command::new(exe)
+    /// Starts `exe batch-worker` and sends it `spec`. With `inline_raster` (the workers
+    /// fill the cores), the worker's llvmpipe draws on the worker's own thread
+    /// ([`INLINE_RASTER`]) unless the user has set that variable.
+    pub(crate) fn start(exe: &Path, spec: &str, inline_raster: bool) -> Result<Self, String> {
+        let mut command = Command::new(exe);
+        if inline_raster && std::env::var_os(INLINE_RASTER.0).is_none() {
+            command.env(INLINE_RASTER.0, INLINE_RASTER.1);
+        }
+        let mut child = command
             .arg(WORKER_COMMAND)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
