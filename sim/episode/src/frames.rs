@@ -6,8 +6,11 @@
 use controller::camera::Camera;
 use image::RgbaImage;
 
+use controller::vision::PixelRect;
+use docksim_render::effects::develops_in_part;
 use docksim_render::{
-    CameraEffects, Developed, EffectsProcessor, Prop, RenderError, Renderer, TestbedStyle, View,
+    CameraEffects, Developed, DrawList, EffectsProcessor, Prop, RenderError, Renderer,
+    TestbedStyle, View,
 };
 use docksim_scene::scene::Scene;
 use docksim_world::testbed::{Testbed, TestbedError};
@@ -20,6 +23,25 @@ pub enum ViewKind {
     Camera,
     /// A third-person view of the whole testbed, for people (no camera effects).
     Overview,
+}
+
+/// The smallest rectangle holding every one of `rects` (no pixels when there are none).
+fn bounding_rect(rects: &[PixelRect]) -> PixelRect {
+    let mut it = rects.iter().filter(|r| r.x1 > r.x0 && r.y1 > r.y0);
+    let Some(&first) = it.next() else {
+        return PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        };
+    };
+    it.fold(first, |b, r| PixelRect {
+        x0: b.x0.min(r.x0),
+        y0: b.y0.min(r.y0),
+        x1: b.x1.max(r.x1),
+        y1: b.y1.max(r.y1),
+    })
 }
 
 /// Renders a scene's frames.
@@ -122,22 +144,64 @@ impl FrameSource {
     /// What the sensor is exposed to now: the sub-frames of [`Self::frame`], before the
     /// camera effects ([`Self::develop`] finishes them, later if need be).
     pub fn capture(&mut self, testbed: &Testbed) -> Result<Vec<RgbaImage>, RenderError> {
+        let draws = self.capture_draws(testbed)?;
+        self.render_draws(&draws, None)
+    }
+
+    /// What [`Self::capture`] would draw now, not yet drawn: one draw list per sub-frame
+    /// (the bodies where they are now, or along their velocities for motion blur).
+    /// [`Self::develop_draws`] draws and develops them later, when the region the
+    /// controller will read is known.
+    pub fn capture_draws(&mut self, testbed: &Testbed) -> Result<Vec<DrawList>, RenderError> {
         let offsets = match self.kind {
             ViewKind::Camera => self.effects.subframe_offsets_s(),
             ViewKind::Overview => vec![0.0],
         };
-        let mut subframes = Vec::with_capacity(offsets.len());
-        for dt in offsets {
-            let draw = self.renderer.testbed_draw_list(
-                testbed,
-                &self.view,
-                &self.style,
-                dt,
-                &self.props,
-            )?;
-            subframes.push(self.renderer.render(&self.view.intrinsics, &draw)?);
-        }
-        Ok(subframes)
+        offsets
+            .into_iter()
+            .map(|dt| {
+                self.renderer
+                    .testbed_draw_list(testbed, &self.view, &self.style, dt, &self.props)
+            })
+            .collect()
+    }
+
+    /// The sub-frames of `draws`, drawn and read back inside `region` alone (`None`: the
+    /// whole frame; see [`Renderer::render_in`]).
+    fn render_draws(
+        &mut self,
+        draws: &[DrawList],
+        region: Option<PixelRect>,
+    ) -> Result<Vec<RgbaImage>, RenderError> {
+        draws
+            .iter()
+            .map(|d| self.renderer.render_in(&self.view.intrinsics, d, region))
+            .collect()
+    }
+
+    /// The frame of [`Self::capture_draws`]'s lists, as [`Self::develop`] makes it from
+    /// [`Self::capture`]'s sub-frames, pixel for pixel where it computes them. Where the
+    /// effects develop `region` alone ([`develops_in_part`]: one sub-frame, no lens, no
+    /// defocus), the sub-frame is drawn only inside the rectangle that bounds `region`
+    /// (a scissor rectangle, cleared and read back there alone), since no other pixel
+    /// reaches the developed ones; else it is drawn whole.
+    pub fn develop_draws(
+        &mut self,
+        draws: &[DrawList],
+        seed: u64,
+        region: Option<Vec<PixelRect>>,
+    ) -> Result<Developed, RenderError> {
+        let bounds = match &region {
+            Some(rects)
+                if self.kind == ViewKind::Camera
+                    && develops_in_part(draws.len(), &self.camera, &self.effects) =>
+            {
+                Some(bounding_rect(rects))
+            }
+            _ => None,
+        };
+        let subframes = self.render_draws(draws, bounds)?;
+        self.develop(subframes, seed, region)
     }
 
     /// The frame from [`Self::capture`]'s sub-frames: through the camera effects (a

@@ -146,9 +146,10 @@ fn lerp_pose(a: &ChaserPose, b: &ChaserPose, f: f64) -> ChaserPose {
 struct Pending {
     taken_s: f64,
     ready_s: f64,
-    /// What the sensor was exposed to; developed (the camera effects) when the
-    /// controller takes the frame, only inside the region it will read if it says one.
-    subframes: Vec<image::RgbaImage>,
+    /// What the sensor was exposed to, as draw lists: drawn and developed (the camera
+    /// effects) when the controller takes the frame, only inside the region it will read
+    /// if it says one and the effects allow (`FrameSource::develop_draws`).
+    draws: Vec<docksim_render::DrawList>,
     seed: u64,
     true_z: f64,
 }
@@ -329,11 +330,11 @@ fn fly(
         let t = tb.time_s();
         // A frame every T_s of the world as it is now.
         if step % frame_every == 0 {
-            let subframes = source.capture(&tb)?;
+            let draws = source.capture_draws(&tb)?;
             pending.push_back(Pending {
                 taken_s: t,
                 ready_s: t + ctl.solve_latency_s,
-                subframes,
+                draws,
                 seed: episode.seed.wrapping_mul(1_000_003).wrapping_add(taken),
                 true_z: tb.gear_pose().position_mm.z,
             });
@@ -351,7 +352,7 @@ fn fly(
             } else {
                 controller.frame_region(p.taken_s)
             };
-            let mut dev = source.develop(p.subframes, p.seed, region)?;
+            let mut dev = source.develop_draws(&p.draws, p.seed, region)?;
             let mut report = match &dev.coverage {
                 Some(c) => controller.on_frame(
                     t,
@@ -361,11 +362,7 @@ fn fly(
                 None => controller.on_frame(t, p.taken_s, &Frame::from_rgba(&dev.image)),
             };
             if report.needs_whole_frame {
-                let subframes = dev
-                    .subframes
-                    .take()
-                    .ok_or(EpisodeError::Missing("the sub-frames of a partial frame"))?;
-                dev = source.develop(subframes, p.seed, None)?;
+                dev = source.develop_draws(&p.draws, p.seed, None)?;
                 report = controller.on_frame(t, p.taken_s, &Frame::from_rgba(&dev.image));
                 partial_retries += 1;
             } else if dev.coverage.is_some() {

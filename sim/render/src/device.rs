@@ -162,6 +162,8 @@ pub struct Renderer {
     ids_first: wgpu::RenderPipeline,
     /// Both label targets cleared inside the scissor rectangle.
     clear_ids: wgpu::RenderPipeline,
+    /// The frame's target cleared inside the scissor rectangle ([`Self::render_in`]).
+    clear_frame: wgpu::RenderPipeline,
     /// The second target of [`Self::render_label_pair`], made on its first use.
     second: Option<ColourTarget>,
     globals: wgpu::Buffer,
@@ -491,39 +493,43 @@ impl Renderer {
             height,
             depth_or_array_layers: 1,
         };
-        // A clear of the label targets inside the scissor rectangle: a triangle over the
-        // whole viewport at the far plane in the background colour, written whatever the
-        // depth (a `LoadOp::Clear` would clear the whole targets).
-        let clear_ids = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scissored clear"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_clear"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_clear_ids"),
-                compilation_options: Default::default(),
-                targets: &[target(all), target(all)],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        // A clear inside the scissor rectangle: a triangle over the whole viewport at the
+        // far plane in the background colour, written whatever the depth (a
+        // `LoadOp::Clear` would clear the whole targets). `fs` writes `targets`.
+        let make_clear = |fs: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("scissored clear"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_clear"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Always),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let clear_ids = make_clear("fs_clear_ids", &[target(all), target(all)]);
+        let clear_frame = make_clear("fs_clear", &[target(all)]);
         let ColourTarget {
             texture: color,
             view: color_view,
@@ -552,6 +558,7 @@ impl Renderer {
             ids_both,
             ids_first,
             clear_ids,
+            clear_frame,
             second: None,
             globals,
             bind_group,
@@ -681,13 +688,25 @@ impl Renderer {
                 label: Some("frame"),
             });
         {
+            // Inside a region the target is cleared there alone, by `clear_frame` (the
+            // pixels outside are neither drawn nor read back), as the label passes are.
+            let scissored = region.is_some();
+            let mut ops = self.colour_ops(draw.background);
+            if scissored {
+                ops.load = wgpu::LoadOp::Load;
+            }
             let target = wgpu::RenderPassColorAttachment {
                 view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
                 depth_slice: None,
                 resolve_target: self.msaa_view.as_ref().map(|_| &self.color_view),
-                ops: self.colour_ops(draw.background),
+                ops,
             };
-            let mut pass = self.begin_pass(&mut encoder, &[Some(target)], true);
+            let mut pass = self.begin_pass(&mut encoder, &[Some(target)], !scissored);
+            if scissored && self.set_scissor(&mut pass, region) {
+                pass.set_pipeline(&self.clear_frame);
+                pass.set_bind_group(0, &self.bind_group, &[]);
+                pass.draw(0..3, 0..1);
+            }
             self.draw_instances(&mut pass, camera, draw, region, |_, textured| {
                 if textured {
                     &self.textured

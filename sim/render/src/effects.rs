@@ -233,7 +233,7 @@ impl EffectsProcessor {
         // One sub-frame, no lens and no defocus: exposure·gain, noise and rounding in one
         // pass over the bytes (the same f32 operations, in the same order, as below).
         let defocus = effects.defocus_sigma_px > 0.0;
-        if subframes.len() == 1 && !distorted && !defocus {
+        if develops_in_part(subframes.len(), camera, effects) {
             return Ok((finish_bytes(first, scale, noise, region), region.is_some()));
         }
         // Mean of the sub-frames.
@@ -279,6 +279,15 @@ impl EffectsProcessor {
         }
         Ok((out, false))
     }
+}
+
+/// Whether [`EffectsProcessor::apply_owned_in`] given a region computes that region's
+/// pixels alone, each from its own source pixel: one sub-frame, no lens distortion, no
+/// defocus, and some effect on (with none the sub-frame is returned whole, as rendered).
+/// Only then is a sub-frame drawn inside the region alone developed as the whole one.
+pub fn develops_in_part(subframes: usize, camera: &Camera, effects: &CameraEffects) -> bool {
+    let defocus = effects.defocus_sigma_px > 0.0;
+    subframes == 1 && camera.distortion.is_none() && !defocus && !effects.is_identity()
 }
 
 /// Pixels per chunk of noise: 3 × 512 samples drawn together (6 KB, in L1).

@@ -179,3 +179,9 @@ fn fs_clear_ids() -> IdsOut {
     out.unoccluded = g.background;
     return out;
 }
+
+// The camera frame's clear inside the scissor rectangle (one target).
+@fragment
+fn fs_clear() -> @location(0) vec4<f32> {
+    return g.background;
+}
