@@ -84,6 +84,40 @@ fn testbed(c: &mut Criterion) {
     g.bench_function("camera_frame_1280x1024", |b| {
         b.iter(|| black_box(source.frame(&tb, 1)).is_ok())
     });
+    // As a tracking episode draws it (`FrameSource::develop_draws`): the draw list kept,
+    // drawn and read back only inside the box of the region the controller reads at the
+    // gear's pose (`Locator::tracking_region`), with the scene's noise on so that the
+    // effects develop that region alone (the noise is part of the cost here).
+    let mut noisy = scene.clone();
+    noisy.noise.pixel_sigma = 1.5;
+    let mut tracking = match sim::frames::FrameSource::new(&noisy, sim::frames::ViewKind::Camera) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let locator = match controller::Locator::new(scene.camera, scene.gear, scene.vision, scene.pose)
+    {
+        Ok(l) => l,
+        Err(e) => panic!("{e}"),
+    };
+    let region = locator.tracking_region(&tb.gear_pose());
+    if let Some(rects) = &region {
+        let px: u64 = rects.iter().map(controller::vision::PixelRect::area).sum();
+        eprintln!(
+            "tracking region: {} rectangles, {:.1} % of the frame",
+            rects.len(),
+            100.0 * px as f64 / f64::from(scene.camera.width_px * scene.camera.height_px)
+        );
+    }
+    let draws = match tracking.capture_draws(&tb) {
+        Ok(d) => d,
+        Err(e) => panic!("{e}"),
+    };
+    g.bench_function("camera_frame_developed_whole_1280x1024", |b| {
+        b.iter(|| black_box(tracking.develop_draws(&draws, 1, None)).is_ok())
+    });
+    g.bench_function("camera_frame_in_tracking_region_1280x1024", |b| {
+        b.iter(|| black_box(tracking.develop_draws(&draws, 1, region.clone())).is_ok())
+    });
     g.bench_function("label_pass_1280x1024", |b| {
         b.iter(|| black_box(source.label_pass(&tb, &view, true)).is_ok())
     });

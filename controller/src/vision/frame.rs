@@ -100,6 +100,26 @@ impl PixelRect {
     pub fn area(&self) -> u64 {
         u64::from(self.x1 - self.x0) * u64::from(self.y1 - self.y0)
     }
+
+    /// The smallest rectangle holding every one of `rects` that holds pixels (one of no
+    /// pixels when none does).
+    pub fn bounding(rects: &[Self]) -> Self {
+        let mut it = rects.iter().filter(|r| r.x1 > r.x0 && r.y1 > r.y0);
+        let Some(&first) = it.next() else {
+            return Self {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            };
+        };
+        it.fold(first, |b, r| Self {
+            x0: b.x0.min(r.x0),
+            y0: b.y0.min(r.y0),
+            x1: b.x1.max(r.x1),
+            y1: b.y1.max(r.y1),
+        })
+    }
 }
 
 /// A camera frame borrowed from its owner (an `image` buffer, a renderer's readback).

@@ -25,25 +25,6 @@ pub enum ViewKind {
     Overview,
 }
 
-/// The smallest rectangle holding every one of `rects` (no pixels when there are none).
-fn bounding_rect(rects: &[PixelRect]) -> PixelRect {
-    let mut it = rects.iter().filter(|r| r.x1 > r.x0 && r.y1 > r.y0);
-    let Some(&first) = it.next() else {
-        return PixelRect {
-            x0: 0,
-            y0: 0,
-            x1: 0,
-            y1: 0,
-        };
-    };
-    it.fold(first, |b, r| PixelRect {
-        x0: b.x0.min(r.x0),
-        y0: b.y0.min(r.y0),
-        x1: b.x1.max(r.x1),
-        y1: b.y1.max(r.y1),
-    })
-}
-
 /// Renders a scene's frames.
 #[derive(Debug)]
 pub struct FrameSource {
@@ -196,7 +177,7 @@ impl FrameSource {
                 if self.kind == ViewKind::Camera
                     && develops_in_part(draws.len(), &self.camera, &self.effects) =>
             {
-                Some(bounding_rect(rects))
+                Some(PixelRect::bounding(rects))
             }
             _ => None,
         };

@@ -694,6 +694,9 @@ impl Renderer {
             let mut ops = self.colour_ops(draw.background);
             if scissored {
                 ops.load = wgpu::LoadOp::Load;
+                // A discarded multisampled target would be cleared whole by wgpu before
+                // this load (see `begin_pass`): kept.
+                ops.store = wgpu::StoreOp::Store;
             }
             let target = wgpu::RenderPassColorAttachment {
                 view: self.msaa_view.as_ref().unwrap_or(&self.color_view),
@@ -764,7 +767,10 @@ impl Renderer {
                     } else {
                         wgpu::LoadOp::Load
                     },
-                    store: wgpu::StoreOp::Discard,
+                    // Stored, not discarded: wgpu clears a discarded target whole before
+                    // the next pass that loads it (its zero-initialization of contents it
+                    // no longer tracks), which would undo a scissored pass's savings.
+                    store: wgpu::StoreOp::Store,
                 }),
                 stencil_ops: None,
             }),

@@ -91,6 +91,8 @@ impl Renderer {
             let mut ops = self.colour_ops(all.background);
             if scissored {
                 ops.load = wgpu::LoadOp::Load;
+                // Kept: wgpu would clear a discarded multisampled target whole first.
+                ops.store = wgpu::StoreOp::Store;
             }
             let targets = [
                 Some(wgpu::RenderPassColorAttachment {
