@@ -87,7 +87,9 @@ pub struct Developed {
     /// Where they are real; `None`: everywhere.
     pub coverage: Option<Vec<PixelRect>>,
     /// The sub-frames a partial frame came from, to develop the whole frame from later;
-    /// `None` for a whole frame.
+    /// `None` for a whole frame. Sub-frames drawn inside the region alone (as
+    /// `FrameSource::develop_draws` draws them) hold only the region: the whole frame is
+    /// then drawn again from the draw lists.
     pub subframes: Option<Vec<RgbaImage>>,
 }
 
