@@ -427,41 +427,29 @@ impl Renderer {
                 write_mask,
             })
         };
-        let make_pipeline = |vs: &str, fs: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+        // Every pipeline: `vs` with `buffers`, `primitive`, depth written and tested by
+        // `depth_compare`, `fs` writing `targets`.
+        let make = |label: &str,
+                    vs: &str,
+                    buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
+                    primitive: wgpu::PrimitiveState,
+                    depth_compare: wgpu::CompareFunction,
+                    fs: &str,
+                    targets: &[Option<wgpu::ColorTargetState>]| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("docksim"),
+                label: Some(label),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
                     module: &shader,
                     entry_point: Some(vs),
                     compilation_options: Default::default(),
-                    buffers: &[
-                        Some(wgpu::VertexBufferLayout {
-                            array_stride: std::mem::size_of::<[f32; 6]>() as u64,
-                            step_mode: wgpu::VertexStepMode::Vertex,
-                            attributes: &vertex_attrs,
-                        }),
-                        Some(wgpu::VertexBufferLayout {
-                            array_stride: INSTANCE_SIZE,
-                            step_mode: wgpu::VertexStepMode::Instance,
-                            attributes: &instance_attrs,
-                        }),
-                    ],
+                    buffers,
                 },
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    // Closed meshes, counter-clockwise seen from outside: front faces are
-                    // counter-clockwise as WebGPU counts them (the projection's y flip and the
-                    // framebuffer's cancel). Back faces are culled: half the fragments of a
-                    // software rasterizer. Tests compare against the unculled model.
-                    front_face: wgpu::FrontFace::Ccw,
-                    cull_mode: Some(wgpu::Face::Back),
-                    ..Default::default()
-                },
+                primitive,
                 depth_stencil: Some(wgpu::DepthStencilState {
                     format: DEPTH_FORMAT,
                     depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    depth_compare: Some(depth_compare),
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
@@ -478,6 +466,39 @@ impl Renderer {
                 multiview_mask: None,
                 cache: None,
             })
+        };
+        let mesh_buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<[f32; 6]>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &vertex_attrs,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: INSTANCE_SIZE,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance_attrs,
+            }),
+        ];
+        let mesh_primitive = wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            // Closed meshes, counter-clockwise seen from outside: front faces are
+            // counter-clockwise as WebGPU counts them (the projection's y flip and the
+            // framebuffer's cancel). Back faces are culled: half the fragments of a
+            // software rasterizer. Tests compare against the unculled model.
+            front_face: wgpu::FrontFace::Ccw,
+            cull_mode: Some(wgpu::Face::Back),
+            ..Default::default()
+        };
+        let make_pipeline = |vs: &str, fs: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+            make(
+                "docksim",
+                vs,
+                &mesh_buffers,
+                mesh_primitive,
+                wgpu::CompareFunction::Less,
+                fs,
+                targets,
+            )
         };
         let all = wgpu::ColorWrites::ALL;
         let pipeline = make_pipeline("vs_plain", "fs_plain", &[target(all)]);
@@ -497,36 +518,15 @@ impl Renderer {
         // far plane in the background colour, written whatever the depth (a
         // `LoadOp::Clear` would clear the whole targets). `fs` writes `targets`.
         let make_clear = |fs: &str, targets: &[Option<wgpu::ColorTargetState>]| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("scissored clear"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_clear"),
-                    compilation_options: Default::default(),
-                    buffers: &[],
-                },
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Always),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: samples,
-                    ..Default::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            make(
+                "scissored clear",
+                "vs_clear",
+                &[],
+                wgpu::PrimitiveState::default(),
+                wgpu::CompareFunction::Always,
+                fs,
+                targets,
+            )
         };
         let clear_ids = make_clear("fs_clear_ids", &[target(all), target(all)]);
         let clear_frame = make_clear("fs_clear", &[target(all)]);
