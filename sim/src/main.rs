@@ -67,6 +67,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    if let Err(e) = cli::cpu::check() {
+        eprintln!("docksim: error: {e}");
+        return ExitCode::from(2);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,6 +7,7 @@ pub mod batch;
 pub mod check;
 pub mod common;
 pub mod compare;
+pub mod cpu;
 pub mod dataset;
 pub mod locate;
 pub mod merge;

@@ -29,7 +29,7 @@
 //! IEEE add, multiply, divide, square root (correctly rounded, IEEE 754) or integer
 //! operation, so the field is the same bit for bit on every platform and build. The
 //! central values are computed for a whole block in one branch-free loop the compiler
-//! vectorises; the tail samples, listed without branches while hashing, are gathered,
+//! vectorises; the tail samples, listed without branches after hashing, are gathered,
 //! computed in a second such loop and put back.
 //!
 //! # Statistics
@@ -92,11 +92,17 @@ fn ln(y: f32) -> f32 {
 /// (0.425 · 2^24 = 7 130 316.8).
 const CENTRAL_D: u32 = 7_130_316;
 
-/// Whether `h` is a tail sample (|p − ½| > 0.425).
+/// The central samples' k = h >> 9 are those of `CENTRAL_K_LO..=CENTRAL_K_HI`: 2k + 1 ≥
+/// 2^23 − D and 2k + 1 ≤ 2^23 + D, D = [`CENTRAL_D`] (both sides odd against even D).
+const CENTRAL_K_LO: u32 = ((1 << 23) - CENTRAL_D) / 2;
+const CENTRAL_K_HI: u32 = ((1 << 23) + CENTRAL_D - 1) / 2;
+
+/// Whether `h` is a tail sample (|p − ½| > 0.425): its k outside the central range, in one
+/// wrapping subtraction and one comparison on h itself (the central h are
+/// `CENTRAL_K_LO << 9 ..= CENTRAL_K_HI << 9 | 511`).
 #[inline(always)]
 fn is_tail(h: u32) -> bool {
-    let d = ((h >> 9) * 2 + 1) as i32 - (1 << 23);
-    d.unsigned_abs() > CENTRAL_D
+    h.wrapping_sub(CENTRAL_K_LO << 9) > ((CENTRAL_K_HI - CENTRAL_K_LO) << 9 | 511)
 }
 
 /// Wichura's central rational at p = (2k + 1)/2^24, k = h >> 9 (meaningful when `h` is
@@ -135,11 +141,12 @@ fn normal_from_bits(h: u32) -> f32 {
 /// Samples drawn together by [`NoiseField::fill`].
 const BLOCK: usize = 1024;
 
-/// The working memory of [`NoiseField::fill_with`]: a block's hashes and its tail
+/// The working memory of [`NoiseField::fill_with`]: a block's pair hashes, their samples' bits and its tail
 /// samples. Each call writes every entry it reads, so what a call leaves in it never
 /// reaches another call's samples.
 #[derive(Debug, Clone)]
 pub struct NoiseScratch {
+    pairs: [u64; BLOCK / 2],
     h: [u32; BLOCK],
     tails: [u16; BLOCK],
     th: [u32; BLOCK],
@@ -149,6 +156,7 @@ pub struct NoiseScratch {
 impl Default for NoiseScratch {
     fn default() -> Self {
         Self {
+            pairs: [0; BLOCK / 2],
             h: [0; BLOCK],
             tails: [0; BLOCK],
             th: [0; BLOCK],
@@ -199,7 +207,7 @@ impl NoiseField {
     }
 
     /// [`Self::fill`] with the caller's working memory, kept from call to call: a call
-    /// then zeroes none (14 kB, as much memory as 3 500 samples fill).
+    /// then zeroes none (18 kB, as much memory as 4 600 samples fill).
     pub fn fill_with(&self, first: u32, out: &mut [f32], scratch: &mut NoiseScratch) {
         let mut out = out;
         let mut first = first;
@@ -208,32 +216,37 @@ impl NoiseField {
             out = &mut out[1..];
             first = first.wrapping_add(1);
         }
-        let NoiseScratch { h, tails, th, tz } = scratch;
+        let NoiseScratch {
+            pairs,
+            h,
+            tails,
+            th,
+            tz,
+        } = scratch;
         for (b, block) in out.chunks_mut(BLOCK).enumerate() {
             let start = first.wrapping_add((b * BLOCK) as u32);
             let h = &mut h[..block.len()];
+            // The hashes of the block's pairs, then split into samples: two loops the
+            // compiler vectorises (no list is written beside them).
+            let pairs = &mut pairs[..block.len().div_ceil(2)];
+            let j0 = u64::from(start >> 1);
+            for (i, v) in pairs.iter_mut().enumerate() {
+                *v = self.pair(j0.wrapping_add(i as u64));
+            }
+            for (s, &v) in h.chunks_exact_mut(2).zip(pairs.iter()) {
+                s[0] = v as u32;
+                s[1] = (v >> 32) as u32;
+            }
+            if block.len() % 2 == 1 {
+                h[block.len() - 1] = pairs[block.len() / 2] as u32;
+            }
+            // The tail samples' indices, branch-free: always write, count only tails (the
+            // count never passes the index written, so the mask changes nothing; it spares
+            // the bounds check).
             let mut n_tails = 0;
-            let mut j0 = u64::from(start >> 1);
-            let mut pairs = h.chunks_exact_mut(2);
-            for (i, pair) in (&mut pairs).enumerate() {
-                let v = self.pair(j0);
-                j0 = j0.wrapping_add(1);
-                let (a, c) = (v as u32, (v >> 32) as u32);
-                pair[0] = a;
-                pair[1] = c;
-                // Branch-free: always write, count only tails.
-                tails[n_tails] = (2 * i) as u16;
-                n_tails += usize::from(is_tail(a));
-                tails[n_tails] = (2 * i + 1) as u16;
-                n_tails += usize::from(is_tail(c));
-            }
-            let odd = block.len() % 2 == 1;
-            if let [last] = pairs.into_remainder() {
-                *last = self.pair(j0) as u32;
-            }
-            if odd {
-                tails[n_tails] = (block.len() - 1) as u16;
-                n_tails += usize::from(is_tail(h[block.len() - 1]));
+            for (i, &hv) in h.iter().enumerate() {
+                tails[n_tails & (BLOCK - 1)] = i as u16;
+                n_tails += usize::from(is_tail(hv));
             }
             for (z, &hv) in block.iter_mut().zip(h.iter()) {
                 *z = central(hv);
@@ -316,6 +329,18 @@ mod tests {
             1.0 - 0.5 * erfc
         } else {
             0.5 * erfc
+        }
+    }
+
+    #[test]
+    fn the_tail_test_on_h_is_the_test_on_p_for_every_k() {
+        // |2k + 1 − 2^23| > D, the definition, against the range test on h, for every k
+        // and the lowest and highest h of each.
+        for k in 0..1u32 << 23 {
+            let d = (k * 2 + 1) as i32 - (1 << 23);
+            let tail = d.unsigned_abs() > CENTRAL_D;
+            assert_eq!(is_tail(k << 9), tail, "k {k}");
+            assert_eq!(is_tail(k << 9 | 511), tail, "k {k}");
         }
     }
 
