@@ -9,6 +9,8 @@
 FROM docker.io/library/rust:1.95-bookworm AS builder
 WORKDIR /src
 COPY . .
+# x86-64 builds target x86-64-v3 (.cargo/config.toml): for cluster nodes older than
+# Haswell (2013) / Excavator (2015), put `ENV RUSTFLAGS="-C target-cpu=x86-64"` here.
 RUN cargo build --release --locked -p sim --bin docksim
 
 # Runtime: Debian slim with EGL (libegl1, the loader), Mesa's EGL and llvmpipe (the

@@ -54,8 +54,8 @@ pub fn check() -> Result<(), String> {
     }
     Err(format!(
         "this docksim was built for x86-64-v3 (.cargo/config.toml) and this CPU lacks {}: \
-         rebuild it for this CPU with RUSTFLAGS=\"-C target-cpu=native\" cargo build --release \
-         -p sim --bin docksim",
+         rebuild it for baseline x86-64 with RUSTFLAGS=\"-C target-cpu=x86-64\" cargo build \
+         --release -p sim --bin docksim",
         missing.join(", ")
     ))
 }
