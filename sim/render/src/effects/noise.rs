@@ -141,9 +141,9 @@ fn normal_from_bits(h: u32) -> f32 {
 /// Samples drawn together by [`NoiseField::fill`].
 const BLOCK: usize = 1024;
 
-/// The working memory of [`NoiseField::fill_with`]: a block's pair hashes, their samples' bits and its tail
-/// samples. Each call writes every entry it reads, so what a call leaves in it never
-/// reaches another call's samples.
+/// The working memory of [`NoiseField::fill_with`]: a block's pair hashes, its samples'
+/// bits and its tail samples. Each call writes every entry it reads, so what a call leaves
+/// in it never reaches another call's samples.
 #[derive(Debug, Clone)]
 pub struct NoiseScratch {
     pairs: [u64; BLOCK / 2],
