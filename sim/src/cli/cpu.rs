@@ -19,6 +19,11 @@ const COMPILED: [(&str, bool); 9] = [
 /// The compiled-in instruction sets that `cpuinfo` (the text of `/proc/cpuinfo`) does not
 /// list in its first `flags` line; none when it has no such line (not Linux's format).
 pub fn missing(cpuinfo: &str) -> Vec<&'static str> {
+    missing_of(&COMPILED, cpuinfo)
+}
+
+/// [`missing`] for the sets `compiled` (name, whether the build uses it).
+fn missing_of(compiled: &[(&'static str, bool)], cpuinfo: &str) -> Vec<&'static str> {
     let Some(flags) = cpuinfo
         .lines()
         .find_map(|l| l.strip_prefix("flags").map(str::trim_start))
@@ -27,9 +32,9 @@ pub fn missing(cpuinfo: &str) -> Vec<&'static str> {
         return Vec::new();
     };
     let have: Vec<&str> = flags.split_whitespace().collect();
-    COMPILED
+    compiled
         .iter()
-        .filter(|(name, compiled)| *compiled && !have.contains(name))
+        .filter(|(name, used)| *used && !have.contains(name))
         .map(|(name, _)| *name)
         .collect()
 }
@@ -66,17 +71,25 @@ mod tests {
 
     #[test]
     fn a_cpu_without_a_compiled_set_is_named_and_one_with_all_passes() {
-        let all = "processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma bmi1 bmi2 f16c abm movbe \
-                   xsave\nflags\t\t: none\n";
-        assert!(missing(all).is_empty());
+        // An explicit build, so that the test means the same under any build flags.
+        let v3 = [
+            ("avx", true),
+            ("avx2", true),
+            ("fma", true),
+            ("sse4a", false),
+        ];
+        let all = "processor\t: 0\nflags\t\t: fpu sse2 avx avx2 fma\nflags\t\t: none\n";
+        assert!(missing_of(&v3, all).is_empty());
         let old = "processor\t: 0\nflags\t\t: fpu sse2 sse4_2 avx xsave\n";
-        let expected: Vec<&str> = COMPILED
-            .iter()
-            .filter(|(n, c)| *c && !["avx", "xsave"].contains(n))
-            .map(|(n, _)| *n)
-            .collect();
-        assert_eq!(missing(old), expected);
+        assert_eq!(missing_of(&v3, old), ["avx2", "fma"]);
+        // Only the first flags line counts, and a set the build does not use is not asked.
+        let later = "flags\t\t: avx\nflags\t\t: avx avx2 fma\n";
+        assert_eq!(missing_of(&v3, later), ["avx2", "fma"]);
         // Not Linux's format: nothing to check.
-        assert!(missing("Features\t: neon\n").is_empty());
+        assert!(missing_of(&v3, "Features\t: neon\n").is_empty());
+        // This build's own list: on this (x86-64-v3-capable) machine's cpuinfo, nothing.
+        if let Ok(text) = std::fs::read_to_string("/proc/cpuinfo") {
+            assert!(missing(&text).is_empty(), "{:?}", missing(&text));
+        }
     }
 }
