@@ -304,7 +304,7 @@ fn step_response_reproduces_the_papers_figures_and_plots() {
         "{text}"
     );
     let slow = edited(dir.path(), "slow.json", |v| {
-        v["physics"]["dt_s"] = 0.002.into()
+        v["physics"]["dt_s"] = 0.003.into()
     });
     fails_with(
         &["step-response", &slow, "--out", &plot],

@@ -196,7 +196,7 @@ impl PhysicsConfig {
                 "physics.motor_gains",
                 format!(
                     "no gains are tuned for dt {} s, {} substeps, {} sweeps: give them, or use \
-                     dt 0.001 s with 1 substep and 6 sweeps (or 2 and 2)",
+                     dt 0.002 s with 1 substep and 6 sweeps (or dt 0.001 s with 1 and 6, or 2 and 2)",
                     self.dt_s, self.substeps, self.pgs_iterations
                 ),
             )

@@ -56,21 +56,36 @@
 //!
 //! # Time step
 //!
-//! [`PhysicsTiming::default`]: dt = 1 ms, one solver substep (Rapier's
+//! [`PhysicsTiming::default`]: dt = 2 ms, one solver substep (Rapier's
 //! `num_solver_iterations`), six Gauss-Seidel sweeps (`num_internal_pgs_iterations`).
 //!
 //! - The 14 ms settling of paper II-B bounds the step from above: with ζ ≈ 0.6 the loop
-//!   rings at about 380 rad/s (a 16 ms period), so 1 ms steps sample it 16 times a
-//!   period and place the 2 % settling time to a few per cent (the samples are
-//!   interpolated), well inside the ±20 % tolerance. Commands (every 0.04 s, II-B) and
-//!   the camera are far slower.
-//! - The cost is per substep and per sweep, not per simulated time, and a substep costs
-//!   far more than a sweep. Sweeps are what close the 12-joint loop: at 2 substeps of one
-//!   sweep the static error that the gravity offset cannot remove is ~15 µm; at one
-//!   substep a 250 N leg transient opens the joints by 0.05 mm with four sweeps, 0.02 mm
-//!   with six (and a static error of ~1 µm), 0.008 mm with eight.
+//!   rings at about 380 rad/s (a 16 ms period), so 2 ms steps sample it 8 times a period
+//!   and place the 2 % settling time to within a step (the samples are interpolated), inside
+//!   the ±20 % tolerance (2.8 ms). Commands (every 0.04 s, II-B) and the camera are far
+//!   slower, and every period of the scenes is a whole number of 2 ms steps.
+//! - The cost is per step, per substep and per sweep, not per simulated time, and a
+//!   substep costs far more than a sweep: 2 ms steps halve the cost of a simulated second
+//!   against 1 ms (`cargo bench -p sim --bench physics`, README). Sweeps are what close the
+//!   12-joint loop. Measured with the default geometry (this module's tests and an
+//!   episode-like motion: the target heaving 19 mm at 0.3 Hz with feed-forward while the
+//!   chaser climbs toward it):
+//!
+//!   | dt / substeps / sweeps | static error | worst joint gap, episode-like | joint gap, 10 mm / 3° step |
+//!   |---|---|---|---|
+//!   | 2 ms / 1 / 6 (default) | 4.1 µm | 5.0 µm | 0.11 mm |
+//!   | 2 ms / 1 / 8 | 2.0 µm | 2.0 µm | 0.05 mm |
+//!   | 1 ms / 1 / 6 | 1.1 µm | 1.2 µm | 0.018 mm |
+//!
+//!   Five micrometres are two orders below the vision's errors and the docking tolerance;
+//!   the step's transient opening is the 250 N saturation of a command no episode sends
+//!   (the controller's set points are ramped, with feed-forward).
 //! - Coarser solving softens the mechanism, so the gains are tuned for each timing, by
 //!   measurement ([`step_response`], the ignored `tune` test).
+//! - The feed-forward convention: Rapier's motor is implicit Euler of
+//!   `k·(x_t + dt·v_t − x') + c·(v_t − v')`, so a command is the pose at the step's *start*
+//!   with its leg speeds (what `Testbed` sends); the end-of-step pose with feed-forward
+//!   would lead by `dt·v`.
 //!
 //! Which timings are cheap enough is measured, not stated here: the ignored `cost` test
 //! and `results/README.md` (one platform's µs per step by leg model and solver timing) chose
@@ -79,7 +94,8 @@
 //!
 //! | leg model, dt / substeps / sweeps | k, N/m | c, N·s/m |
 //! |---|---|---|
-//! | one-body, 1 ms / 1 / 6 (default) | 171 400 | 338.4 |
+//! | one-body, 2 ms / 1 / 6 (default) | 209 000 | 251.0 |
+//! | one-body, 1 ms / 1 / 6 | 171 400 | 338.4 |
 //! | one-body, 1 ms / 2 / 2 | 163 200 | 392.7 |
 //! | two-body, 1 ms / 4 / 1 | 209 100 | 556.4 |
 //!
@@ -94,8 +110,8 @@
 //! 0.05 mm here). [`StewartRig::set_pose_target`] adds to each motor's target the static
 //! leg force that holds the top plate (and the pistons, and the legs' own weight moments)
 //! at the commanded pose against [`RigConfig::gravity_m_s2`], divided by the stiffness;
-//! the sag drops to about a micrometre (0.02 mm with the two-body legs at 4 substeps of
-//! one sweep, whose solve does not converge). A zero `gravity_m_s2` turns it off.
+//! the sag drops to a few micrometres, the unconverged joint solve of the table above
+//! (0.02 mm with the two-body legs at 4 substeps of one sweep). A zero `gravity_m_s2` turns it off.
 //!
 //! # Actuator force
 //!
@@ -112,7 +128,8 @@ use rapier3d::prelude::{
 };
 
 use super::stewart::{
-    LegCommand, LimitEvent, LimitKind, PlatformPose, StewartError, StewartGeometry, solve6,
+    JointCircles, LegCommand, LimitEvent, LimitKind, PlatformPose, StewartError, StewartGeometry,
+    solve6,
 };
 
 /// Thickness of the top plate's collider, mm: it spans 0..this along the top body's z
@@ -163,10 +180,8 @@ pub struct StewartRig {
     leg_joints: [ImpulseJointHandle; 6],
     top_joints: [ImpulseJointHandle; 6],
     colliders: Vec<ColliderHandle>,
-    /// Base joint centres, base frame, mm.
-    base_points_mm: [DVec3; 6],
-    /// Top joint centres, top frame, mm.
-    top_points_mm: [DVec3; 6],
+    /// Base joint centres (base frame) and top joint centres (top frame), mm.
+    circles: JointCircles,
     /// The last commanded leg lengths (after clamps), mm.
     last_lengths_mm: [f64; 6],
 }
@@ -430,8 +445,10 @@ impl StewartRig {
             leg_joints: handles(leg_joints),
             top_joints: handles(top_joints),
             colliders: collider_handles,
-            base_points_mm,
-            top_points_mm,
+            circles: JointCircles {
+                base: base_points_mm,
+                top: top_points_mm,
+            },
             last_lengths_mm: lengths,
         };
         rig.set_pose_target(joints, pose, None)?;
@@ -454,10 +471,13 @@ impl StewartRig {
         leg_velocity_mm_s: Option<[f64; 6]>,
     ) -> Result<LegCommand, StewartError> {
         let mut cmd = match self.config.command_period_s {
-            Some(period) => self
-                .geometry
-                .check(target, Some(&self.last_lengths_mm), period)?,
-            None => self.geometry.check(target, None, 0.0)?,
+            Some(period) => self.geometry.check_with(
+                target,
+                Some(&self.last_lengths_mm),
+                period,
+                &self.circles,
+            )?,
+            None => self.geometry.check_with(target, None, 0.0, &self.circles)?,
         };
         if let Some(v) = &leg_velocity_mm_s
             && let Some(leg) = v.iter().position(|x| !x.is_finite())
@@ -507,6 +527,12 @@ impl StewartRig {
         Ok(cmd)
     }
 
+    /// [`StewartGeometry::leg_lengths`] of this rig's geometry at `pose`, mm (the same
+    /// numbers, from the joint centres the rig keeps).
+    pub fn leg_lengths(&self, pose: &PlatformPose) -> [f64; 6] {
+        self.geometry.leg_lengths_with(pose, &self.circles)
+    }
+
     /// The force (N, positive pushing the legs apart) each leg's motor must exert to hold
     /// the platform still at `pose` against [`RigConfig::gravity_m_s2`]: the top plate's
     /// weight and the legs' weight moments about their base joints carried by the six leg
@@ -518,7 +544,7 @@ impl StewartRig {
             return [0.0; 6];
         }
         let c = &self.config;
-        let top_in_base = self.geometry.top_joints_in_base(pose);
+        let top_in_base = self.geometry.top_in_base(pose, &self.circles.top);
         let origin = DVec3::Z * self.geometry.home_height_mm + pose.translation_mm;
         let rho = self.geometry.top_radius_mm / MM_PER_M;
         // Forces on the top plate that are not the legs' axial forces, and their moment
@@ -533,7 +559,7 @@ impl StewartRig {
         let mut columns = [[0.0; 6]; 6];
         let mut piston_axial = [0.0; 6];
         for leg in 0..6 {
-            let d = (top_in_base[leg] - self.base_points_mm[leg]) / MM_PER_M;
+            let d = (top_in_base[leg] - self.circles.base[leg]) / MM_PER_M;
             let length = d.length();
             let u = d / length;
             let r = (top_in_base[leg] - origin) / MM_PER_M;
@@ -571,7 +597,7 @@ impl StewartRig {
             LegModel::TwoBody => bodies[self.pistons[leg]].translation(),
             LegModel::OneBody => bodies[self.top]
                 .position()
-                .transform_point(to_m(self.top_points_mm[leg])),
+                .transform_point(to_m(self.circles.top[leg])),
         }
     }
 
@@ -618,10 +644,10 @@ impl StewartRig {
             let leg = i % 6;
             let cylinder = &bodies[self.cylinders[leg]];
             if i < 6 {
-                let anchor = base.transform_point(to_m(self.base_points_mm[leg]));
+                let anchor = base.transform_point(to_m(self.circles.base[leg]));
                 return (to_mm(anchor) - to_mm(cylinder.translation())).length();
             }
-            let anchor = to_mm(top.transform_point(to_m(self.top_points_mm[leg])));
+            let anchor = to_mm(top.transform_point(to_m(self.circles.top[leg])));
             match self.config.leg_model {
                 LegModel::TwoBody => {
                     (anchor - to_mm(bodies[self.pistons[leg]].translation())).length()

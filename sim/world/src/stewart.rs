@@ -361,6 +361,14 @@ impl LegCommand {
 }
 
 /// Six points at the given azimuths (degrees) on a circle of radius `r` in the z = 0 plane.
+/// A geometry's six base and six top joint centres ([`StewartGeometry::base_joints`],
+/// [`StewartGeometry::top_joints`]), kept by a rig that commands every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct JointCircles {
+    pub base: [DVec3; 6],
+    pub top: [DVec3; 6],
+}
+
 fn circle_points(r: f64, azimuths_deg: [f64; 6]) -> [DVec3; 6] {
     azimuths_deg.map(|a| {
         let a = a.to_radians();
@@ -547,7 +555,9 @@ impl StewartGeometry {
         self.top_in_base(pose, &self.top_joints())
     }
 
-    fn top_in_base(&self, pose: &PlatformPose, top: &[DVec3; 6]) -> [DVec3; 6] {
+    /// [`Self::top_joints_in_base`] with the top joints given (from [`Self::top_joints`]:
+    /// callers that command every step keep them rather than recompute their sines).
+    pub(crate) fn top_in_base(&self, pose: &PlatformPose, top: &[DVec3; 6]) -> [DVec3; 6] {
         let origin = DVec3::Z * self.home_height_mm + pose.translation_mm;
         top.map(|p| origin + pose.rotation * p)
     }
@@ -557,15 +567,31 @@ impl StewartGeometry {
     /// non-finite lengths, so use [`Self::check`] or [`Self::reachable`] on poses that
     /// are not known to be good.
     pub fn leg_lengths(&self, pose: &PlatformPose) -> [f64; 6] {
-        let base = self.base_joints();
-        let top = self.top_joints_in_base(pose);
-        std::array::from_fn(|i| (top[i] - base[i]).length())
+        self.leg_lengths_with(pose, &self.joints())
     }
 
-    /// [`Self::leg_lengths`], or an error when one is not finite (a geometry that was
+    /// [`Self::base_joints`] and [`Self::top_joints`].
+    pub(crate) fn joints(&self) -> JointCircles {
+        JointCircles {
+            base: self.base_joints(),
+            top: self.top_joints(),
+        }
+    }
+
+    /// [`Self::leg_lengths`] with the joint circles given (the same numbers).
+    pub(crate) fn leg_lengths_with(&self, pose: &PlatformPose, joints: &JointCircles) -> [f64; 6] {
+        let top = self.top_in_base(pose, &joints.top);
+        std::array::from_fn(|i| (top[i] - joints.base[i]).length())
+    }
+
+    /// [`Self::leg_lengths_with`], or an error when one is not finite (a geometry that was
     /// never validated).
-    fn finite_leg_lengths(&self, pose: &PlatformPose) -> Result<[f64; 6], StewartError> {
-        let lengths = self.leg_lengths(pose);
+    fn finite_leg_lengths(
+        &self,
+        pose: &PlatformPose,
+        joints: &JointCircles,
+    ) -> Result<[f64; 6], StewartError> {
+        let lengths = self.leg_lengths_with(pose, joints);
         match lengths.iter().position(|l| !l.is_finite()) {
             None => Ok(lengths),
             Some(i) => Err(StewartError::NonFinite {
@@ -721,6 +747,17 @@ impl StewartGeometry {
         previous_lengths: Option<&[f64; 6]>,
         dt_s: f64,
     ) -> Result<LegCommand, StewartError> {
+        self.check_with(pose, previous_lengths, dt_s, &self.joints())
+    }
+
+    /// [`Self::check`] with the joint circles given (the same numbers).
+    pub(crate) fn check_with(
+        &self,
+        pose: &PlatformPose,
+        previous_lengths: Option<&[f64; 6]>,
+        dt_s: f64,
+        joints: &JointCircles,
+    ) -> Result<LegCommand, StewartError> {
         pose.check("pose")?;
         if let Some(prev) = previous_lengths {
             for (i, p) in prev.iter().enumerate() {
@@ -742,7 +779,7 @@ impl StewartGeometry {
                 });
             }
         }
-        let requested = self.finite_leg_lengths(pose)?;
+        let requested = self.finite_leg_lengths(pose, joints)?;
         let mut lengths = requested;
         let mut events = Vec::new();
         for (leg, l) in lengths.iter_mut().enumerate() {
@@ -790,7 +827,7 @@ impl StewartGeometry {
     /// legs are out.
     pub fn reachable(&self, pose: &PlatformPose) -> Result<(), StewartError> {
         pose.check("pose")?;
-        let lengths = self.finite_leg_lengths(pose)?;
+        let lengths = self.finite_leg_lengths(pose, &self.joints())?;
         let mut worst: Option<(usize, f64, f64, StrokeEnd, f64)> = None;
         let mut legs_out = 0;
         for (leg, &l) in lengths.iter().enumerate() {

@@ -712,7 +712,6 @@ impl Testbed {
                 yaw_deg: gear_pose.yaw_deg + d(5),
             };
             self.target
-                .geometry()
                 .leg_lengths(&target_platform_pose(&self.target_cfg, &g))
         };
         let (plus, minus) = (shifted(1.0), shifted(-1.0));

@@ -5,7 +5,8 @@ use super::*;
 
 /// Gains tuned with [`step_response`] to 9.6 % / 14.0 ms for the default geometry and
 /// [`RigConfig`] masses: leg model, dt (µs), substeps, PGS sweeps, k (N/m), c (N·s/m).
-pub(super) const TUNED: [(LegModel, i64, usize, usize, f64, f64); 3] = [
+pub(super) const TUNED: [(LegModel, i64, usize, usize, f64, f64); 4] = [
+    (LegModel::OneBody, 2000, 1, 6, 209_000.0, 251.0),
     (LegModel::OneBody, 1000, 1, 6, 171_400.0, 338.4),
     (LegModel::OneBody, 1000, 2, 2, 163_200.0, 392.7),
     (LegModel::TwoBody, 1000, 4, 1, 209_100.0, 556.4),
@@ -23,8 +24,8 @@ pub struct MotorGains {
 
 impl Default for MotorGains {
     /// Tuned by [`step_response`] for the default geometry and [`RigConfig`]
-    /// ([`LegModel::OneBody`]) at [`PhysicsTiming::default`] (dt 1 ms, 1 substep, 6
-    /// sweeps): k = 171.4 kN/m, c = 338.4 N·s/m; a 1 mm z step overshoots 9.6 % and
+    /// ([`LegModel::OneBody`]) at [`PhysicsTiming::default`] (dt 2 ms, 1 substep, 6
+    /// sweeps): k = 209.0 kN/m, c = 251.0 N·s/m; a 1 mm z step overshoots 9.6 % and
     /// settles in 14.0 ms (paper II-B). Other timings and leg models need other gains
     /// ([`Self::tuned`]).
     fn default() -> Self {
@@ -101,10 +102,10 @@ pub struct PhysicsTiming {
 }
 
 impl Default for PhysicsTiming {
-    /// 1 ms, 1 substep, 6 sweeps (see the module docs for why).
+    /// 2 ms, 1 substep, 6 sweeps (see the module docs for why).
     fn default() -> Self {
         Self {
-            dt_s: 1e-3,
+            dt_s: 2e-3,
             substeps: 1,
             pgs_iterations: 6,
         }
@@ -114,7 +115,7 @@ impl Default for PhysicsTiming {
 /// Contact prediction distance, m. Rapier's default (0.02 m, for metre-sized bodies)
 /// made the gripper's front wall push on a tire 9 mm away at 100 mm/s (measured in the
 /// docking test): 2 mm suits this millimetre-scale testbed, whose closing speeds stay below
-/// 0.5 m/s (0.5 mm a step).
+/// 0.5 m/s (1 mm a 2 ms step).
 pub const PREDICTION_DISTANCE_M: f32 = 0.002;
 
 impl PhysicsTiming {

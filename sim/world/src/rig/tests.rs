@@ -233,25 +233,29 @@ fn commanded_pose_is_reached_with_closed_joints_and_fk_agrees() {
             if colliders { 8 } else { 0 },
             "{what}"
         );
-        // Built at home, it holds home against gravity: to a micrometre or so with one
-        // body per leg; the two-body legs' one sweep per substep leaves ~0.02 mm.
+        // Built at home, it holds home against gravity: to a few micrometres with one
+        // body per leg (4.1 µm at 2 ms / 1 / 6, 1.1 µm at 1 ms); the two-body legs' one
+        // sweep per substep leaves ~0.02 mm.
         let gap_home = run_to(&mut w, &mut rig, &PlatformPose::HOME, 200);
         let (sag, tilt) = pose_error(&rig.top_pose(&w.bodies), &PlatformPose::HOME);
         let sag_limit = match leg_model {
-            LegModel::OneBody => 0.003,
+            LegModel::OneBody => 0.005,
             LegModel::TwoBody => 0.03,
         };
         assert!(
             sag < sag_limit && tilt < 0.001,
             "{what}: sag {sag} mm, tilt {tilt}°"
         );
-        // 10 mm / 3° as a step: reached within 0.05 mm / 0.05° after 0.5 s.
+        // 10 mm / 3° as a step: reached within 0.05 mm / 0.05° after 0.5 s. The step
+        // saturates the motors (250 N) and opens the joints for a few steps: 0.11 mm at
+        // 2 ms / 1 / 6 (0.018 mm at 1 ms / 1 / 6, 0.05 mm at 2 ms / 1 / 8); the
+        // commands of an episode are smooth and open them by 5 µm (module docs).
         let steps = (0.5 / timing.dt_s).round() as usize;
         let gap = run_to(&mut w, &mut rig, &target, steps).max(gap_home);
         let actual = rig.top_pose(&w.bodies);
         let (e_mm, e_deg) = pose_error(&actual, &target);
         assert!(e_mm < 0.05 && e_deg < 0.05, "{what}: {e_mm} mm, {e_deg}°");
-        assert!(gap < 0.05, "{what}: joint gap {gap} mm");
+        assert!(gap < 0.15, "{what}: joint gap {gap} mm");
         // The leg encoders and forward kinematics give the same pose back.
         let lengths = rig.measured_lengths(&w.bodies);
         let ik = g.leg_lengths(&actual);
@@ -298,8 +302,10 @@ fn gravity_offset_removes_the_sag() {
         sag(true, RigMount::default()),
         sag(true, RigMount::hanging(DVec3::ZERO)),
     );
-    assert!(a.length() < 0.005 && a.z.abs() < 0.002, "{a}");
-    assert!(b.length() < 0.005 && b.z.abs() < 0.002, "{b}");
+    // What is left is the 12-joint loop's unconverged solve (4 µm at 2 ms / 1 / 6: the
+    // module docs), not sag: without the offset it is 0.03 mm or more.
+    assert!(a.length() < 0.005 && a.z.abs() < 0.003, "{a}");
+    assert!(b.length() < 0.005 && b.z.abs() < 0.003, "{b}");
 }
 
 #[test]
@@ -319,7 +325,11 @@ fn feed_forward_reduces_the_tracking_lag() {
         let mut rig = rig_in(&mut w, &config, &RigMount::default());
         let mut worst = 0.0_f64;
         for k in 0..1000 {
-            let t = (k + 1) as f64 * timing.dt_s;
+            // Commanded as the testbed does (`Testbed::command_target_moving`): the pose
+            // at the step's start with its leg speeds. Rapier's motor is implicit Euler
+            // of k·(x_t + dt·v_t − x') + c·(v_t − v'), so the command at the step's end
+            // with feed-forward would lead by dt·v (0.14 mm at 2 ms).
+            let t = k as f64 * timing.dt_s;
             let h = 1e-4;
             let (a, b) = (
                 g.leg_lengths(&pose_at(t + h)),
@@ -334,16 +344,18 @@ fn feed_forward_reduces_the_tracking_lag() {
             .unwrap();
             w.step();
             if k > 200 {
-                let e =
-                    (rig.top_pose(&w.bodies).translation_mm - pose_at(t).translation_mm).length();
+                let t_end = t + timing.dt_s;
+                let e = (rig.top_pose(&w.bodies).translation_mm - pose_at(t_end).translation_mm)
+                    .length();
                 worst = worst.max(e);
             }
         }
         worst
     };
     let (without, with) = (lag(false), lag(true));
-    assert!(with < 0.5 * without, "with {with} mm, without {without} mm");
-    assert!(with < 0.1, "{with}");
+    // Measured at 2 ms: 0.0048 mm with, 0.23 mm without.
+    assert!(with < 0.1 * without, "with {with} mm, without {without} mm");
+    assert!(with < 0.01, "{with}");
 }
 
 #[test]
@@ -720,5 +732,32 @@ fn cost() {
                 );
             }
         }
+    }
+}
+
+#[test]
+fn the_rig_kept_joint_circles_give_the_geometry_numbers_exactly() {
+    let g = StewartGeometry::default();
+    let config = RigConfig {
+        colliders: false,
+        ..RigConfig::default()
+    };
+    let mut w = world(PhysicsTiming::default(), config.gravity_m_s2);
+    let rig = rig_in(&mut w, &config, &RigMount::default());
+    for (k, pose) in [
+        PlatformPose::HOME,
+        PlatformPose::from_rpy_deg(DVec3::new(6.0, -4.0, 6.93), 2.0, -2.0, 1.0),
+        PlatformPose::from_rpy_deg(DVec3::new(-11.0, 3.5, -19.0), -4.0, 3.0, -7.5),
+    ]
+    .iter()
+    .enumerate()
+    {
+        assert_eq!(rig.leg_lengths(pose), g.leg_lengths(pose), "pose {k}");
+        let c = g.joints();
+        assert_eq!(
+            g.check_with(pose, Some(&g.leg_lengths(pose)), 0.04, &c),
+            g.check(pose, Some(&g.leg_lengths(pose)), 0.04),
+            "pose {k}"
+        );
     }
 }
