@@ -1,8 +1,9 @@
 //! The testbed's physics cost (paper II's two platforms, gear and gripper in one Rapier
 //! world, `world::testbed`): one `Testbed::step` at the scene's dt, and one simulated
 //! second (1/dt steps) with the target commanded every step from the z-motion profile
-//! (paper V-A). Real-time factor = 1 s / the second's median. `cargo bench -p sim --bench
-//! physics`.
+//! (paper V-A), and one simulated second as an episode steps it (both platforms commanded
+//! every step, the target with feed-forward). Real-time factor = 1 s / the second's median.
+//! `cargo bench -p sim --bench physics`.
 use std::hint::black_box;
 use std::path::Path;
 
@@ -38,6 +39,27 @@ fn physics(c: &mut Criterion) {
             for _ in 0..steps {
                 let t = tb.time_s();
                 let _ = black_box(tb.command_target(&motion.pose_at(&rest, t)));
+                black_box(tb.step());
+            }
+        })
+    });
+    // As an episode steps (`episode::run`): the target with its motion's leg speeds as
+    // feed-forward and the chaser's set point every step, here climbing 40 mm at 20 mm/s
+    // toward the gear and back (its feed-forward: the legs' speeds over ±1 ms).
+    let mut tb = new();
+    let home = tb.home_o3();
+    let o3_at = |t: f64| {
+        let s = t % 4.0;
+        let up = if s < 2.0 { s } else { 4.0 - s };
+        home - glam::DVec3::Z * (20.0 * up)
+    };
+    group.bench_function("simulated_second_both_platforms_commanded", |b| {
+        b.iter(|| {
+            for _ in 0..steps {
+                let t = tb.time_s();
+                let _ =
+                    black_box(tb.command_target_moving(&motion.pose_at(&rest, t), motion.rates(t)));
+                let _ = black_box(tb.command_chaser(o3_at(t), glam::DMat3::IDENTITY));
                 black_box(tb.step());
             }
         })

@@ -29,7 +29,7 @@ pub const FORMAT_VERSION: u32 = 1;
 
 /// Smallest physics step, s (10 µs): the platforms' fastest dynamics, the 14 ms settling
 /// of a leg (paper II-B), take 1400 such steps, two orders of magnitude finer than the
-/// shipped 1 ms; a smaller step only multiplies the work (an hour's episode would be
+/// shipped 2 ms; a smaller step only multiplies the work (an hour's episode would be
 /// 3.6·10^8 steps) and lets `run` appear never to end.
 pub const MIN_DT_S: f64 = 1e-5;
 
