@@ -111,7 +111,8 @@
 //! leg force that holds the top plate (and the pistons, and the legs' own weight moments)
 //! at the commanded pose against [`RigConfig::gravity_m_s2`], divided by the stiffness;
 //! the sag drops to a few micrometres, the unconverged joint solve of the table above
-//! (0.02 mm with the two-body legs at 4 substeps of one sweep). A zero `gravity_m_s2` turns it off.
+//! (0.02 mm with the two-body legs at 4 substeps of one sweep). A zero `gravity_m_s2`
+//! turns it off.
 //!
 //! # Actuator force
 //!

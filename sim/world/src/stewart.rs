@@ -360,7 +360,6 @@ impl LegCommand {
     }
 }
 
-/// Six points at the given azimuths (degrees) on a circle of radius `r` in the z = 0 plane.
 /// A geometry's six base and six top joint centres ([`StewartGeometry::base_joints`],
 /// [`StewartGeometry::top_joints`]), kept by a rig that commands every step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -369,6 +368,7 @@ pub(crate) struct JointCircles {
     pub top: [DVec3; 6],
 }
 
+/// Six points at the given azimuths (degrees) on a circle of radius `r` in the z = 0 plane.
 fn circle_points(r: f64, azimuths_deg: [f64; 6]) -> [DVec3; 6] {
     azimuths_deg.map(|a| {
         let a = a.to_radians();
