@@ -45,7 +45,7 @@ fn physics(c: &mut Criterion) {
     });
     // As an episode steps (`episode::run`): the target with its motion's leg speeds as
     // feed-forward and the chaser's set point every step, here climbing 40 mm at 20 mm/s
-    // toward the gear and back (its feed-forward: the legs' speeds over ±1 ms).
+    // toward the gear and back (without feed-forward: the same solve, one IK less).
     let mut tb = new();
     let home = tb.home_o3();
     let o3_at = |t: f64| {

@@ -737,13 +737,15 @@ fn cost() {
 
 #[test]
 fn the_rig_kept_joint_circles_give_the_geometry_numbers_exactly() {
+    // The rig's own inverse kinematics and its command path use the joint circles it
+    // kept at construction: both must give the geometry's numbers, bit for bit.
     let g = StewartGeometry::default();
     let config = RigConfig {
         colliders: false,
         ..RigConfig::default()
     };
     let mut w = world(PhysicsTiming::default(), config.gravity_m_s2);
-    let rig = rig_in(&mut w, &config, &RigMount::default());
+    let mut rig = rig_in(&mut w, &config, &RigMount::default());
     for (k, pose) in [
         PlatformPose::HOME,
         PlatformPose::from_rpy_deg(DVec3::new(6.0, -4.0, 6.93), 2.0, -2.0, 1.0),
@@ -753,11 +755,9 @@ fn the_rig_kept_joint_circles_give_the_geometry_numbers_exactly() {
     .enumerate()
     {
         assert_eq!(rig.leg_lengths(pose), g.leg_lengths(pose), "pose {k}");
-        let c = g.joints();
-        assert_eq!(
-            g.check_with(pose, Some(&g.leg_lengths(pose)), 0.04, &c),
-            g.check(pose, Some(&g.leg_lengths(pose)), 0.04),
-            "pose {k}"
-        );
+        let cmd = rig
+            .set_pose_target(&mut w.impulse_joints, pose, None)
+            .unwrap();
+        assert_eq!(cmd, g.check(pose, None, 0.0).unwrap(), "pose {k}");
     }
 }
