@@ -518,6 +518,9 @@ impl Scene {
                 check_positive("physics.motor_gains.stiffness_n_per_m", g.stiffness_n_per_m)?;
                 check_positive("physics.motor_gains.damping_n_s_per_m", g.damping_n_s_per_m)?;
             }
+            // A timing with no tuned gains and none given: said here, before a batch
+            // starts, rather than as an error in every run.
+            p.gains()?;
         }
         if let Some(e) = &self.episode {
             check_positive("episode.duration_s", e.duration_s)?;

@@ -144,6 +144,19 @@ fn check_refuses_tiny_steps_many_sinusoids_wild_draws_and_trailing_text() {
         let err = String::from_utf8_lossy(&docksim(&["check", path]).stderr).into_owned();
         assert!(!err.contains("0000000000"), "a compact number: {err}");
     }
+    // A step with no tuned gains and none given: refused when the scene is read, so a
+    // batch writes nothing (it used to start and record every run as an error).
+    let untuned = edited(d, "untuned.json", |v| v["physics"]["dt_s"] = 0.003.into());
+    fails_with(
+        &["check", &untuned],
+        "invalid `physics.motor_gains`: no gains are tuned for dt 0.003 s",
+    );
+    let out = d.join("untuned-batch");
+    fails_with(
+        &["batch", &untuned, "--runs", "2", "--out", &s(&out)],
+        "invalid `physics.motor_gains`",
+    );
+    assert!(!out.exists(), "nothing written for a refused scene");
     // Text after the JSON document.
     let text = std::fs::read_to_string(root().join(SCENE)).expect("scene");
     let trailing = d.join("trailing.json");
