@@ -63,10 +63,14 @@ fn render(c: &mut Criterion) {
 /// The testbed: one camera frame of the whole testbed (every collider, the rods) through
 /// `FrameSource` (effects off), a label pass, and placing the testbed for a dataset frame.
 fn testbed(c: &mut Criterion) {
-    let scene = match sim::Scene::load(std::path::Path::new(concat!(
+    // The scene of the checkout the bench was built in, else `scenes/` of the folder it
+    // runs in (a bench binary carried to another machine, `sim/benches/gpu-compare.sh`).
+    let built = std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../scenes/z-motion.json"
-    ))) {
+    ));
+    let here = std::path::Path::new("scenes/z-motion.json");
+    let scene = match sim::Scene::load(if built.exists() { built } else { here }) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };

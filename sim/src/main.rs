@@ -9,8 +9,8 @@ use clap::{Parser, Subcommand};
 mod cli;
 
 use cli::{
-    batch::BatchArgs, check::CheckArgs, compare::CompareArgs, dataset::DatasetArgs,
-    locate::LocateArgs, merge::MergeArgs, render::RenderArgs, run::RunArgs,
+    adapters::AdaptersArgs, batch::BatchArgs, check::CheckArgs, compare::CompareArgs,
+    dataset::DatasetArgs, locate::LocateArgs, merge::MergeArgs, render::RenderArgs, run::RunArgs,
     step_response::StepResponseArgs,
 };
 
@@ -60,6 +60,10 @@ enum Command {
     /// Paired runs with prediction on and off on the same seeds: table, paired
     /// difference with its interval, McNemar's test, a Fig. 16-style plot.
     Compare(CompareArgs),
+    /// List the graphics adapters wgpu finds and say which one docksim draws on (a GPU
+    /// before a CPU rasterizer; `WGPU_ADAPTER_NAME`, `WGPU_BACKEND` and `WGPU_POWER_PREF`
+    /// change the choice).
+    Adapters(AdaptersArgs),
     /// A batch's worker process (started by `docksim batch --jobs N`, not by hand): reads
     /// its spec and run indices on standard input, writes run lines on standard output.
     #[command(name = "batch-worker", hide = true)]
@@ -92,6 +96,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Batch(args) => cli::batch::run(args),
         Command::Merge(args) => cli::merge::run(args),
         Command::Compare(args) => cli::compare::run(args),
+        Command::Adapters(args) => cli::adapters::run(args),
         Command::BatchWorker => Ok(sim::batch::serve_worker(
             std::io::stdin().lock(),
             std::io::stdout().lock(),

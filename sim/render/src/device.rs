@@ -15,6 +15,7 @@ use super::error::RenderError;
 use super::mesh::{Mesh, MeshKey};
 use super::readback::Readback;
 
+pub mod choice;
 mod label_pair;
 use label_pair::misses;
 
@@ -239,13 +240,10 @@ impl ColourTarget {
     }
 }
 
-fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
+fn adapter_list(adapters: &[wgpu::AdapterInfo]) -> String {
     let names: Vec<String> = adapters
         .iter()
-        .map(|a| {
-            let i = a.get_info();
-            format!("{} ({:?})", i.name, i.backend)
-        })
+        .map(|i| format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type))
         .collect();
     if names.is_empty() {
         "none".into()
@@ -254,50 +252,43 @@ fn adapter_list(adapters: &[wgpu::Adapter]) -> String {
     }
 }
 
-/// The adapter: the one `WGPU_ADAPTER_NAME` names (a case-insensitive substring), else
-/// wgpu's default choice among the backends `WGPU_BACKEND` allows.
+/// The adapters wgpu finds on the backends `WGPU_BACKEND` allows (all when unset), in
+/// its order, and the index of the one docksim draws on ([`choice`]: the one
+/// `WGPU_ADAPTER_NAME` names, else the best ranked).
+pub fn adapters_and_choice() -> (Vec<wgpu::AdapterInfo>, Result<usize, RenderError>) {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    let backends = desc.backends;
+    let instance = wgpu::Instance::new(desc);
+    let adapters = pollster::block_on(instance.enumerate_adapters(backends));
+    let infos: Vec<wgpu::AdapterInfo> = adapters.iter().map(wgpu::Adapter::get_info).collect();
+    let chosen = choose(&infos, backends);
+    (infos, chosen)
+}
+
+/// Which of `infos` to draw on (see [`adapters_and_choice`]).
+fn choose(infos: &[wgpu::AdapterInfo], backends: wgpu::Backends) -> Result<usize, RenderError> {
+    let list = || adapter_list(infos);
+    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
+        return choice::named(infos, &wanted).ok_or_else(|| RenderError::AdapterNotNamed {
+            wanted,
+            found: list(),
+        });
+    }
+    choice::preferred(infos, choice::Preference::from_env()).ok_or_else(|| RenderError::NoAdapter {
+        backends: format!("{backends:?}"),
+        reason: "wgpu enumerated none".into(),
+    })
+}
+
+/// The adapter to draw on, of those `instance` finds on `backends` (see [`choice`]).
 async fn pick_adapter(
     instance: &wgpu::Instance,
     backends: wgpu::Backends,
 ) -> Result<wgpu::Adapter, RenderError> {
-    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
-        let adapters = instance.enumerate_adapters(backends).await;
-        let lower = wanted.to_lowercase();
-        let found = adapter_list(&adapters);
-        return adapters
-            .into_iter()
-            .find(|a| a.get_info().name.to_lowercase().contains(&lower))
-            .ok_or(RenderError::AdapterNotNamed { wanted, found });
-    }
-    // With no GPU, prefer Mesa's llvmpipe on GL to lavapipe on Vulkan when both are
-    // installed and the user named no backend: GL renders a testbed frame faster (the
-    // render bench, `cargo bench -p sim --bench render`; figures in the README).
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        let adapters = instance.enumerate_adapters(backends).await;
-        let cpu_only = !adapters.is_empty()
-            && adapters
-                .iter()
-                .all(|a| a.get_info().device_type == wgpu::DeviceType::Cpu);
-        if cpu_only
-            && let Some(gl) = adapters
-                .into_iter()
-                .find(|a| a.get_info().backend == wgpu::Backend::Gl)
-        {
-            return Ok(gl);
-        }
-    }
-    instance
-        .request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::from_env().unwrap_or_default(),
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            ..Default::default()
-        })
-        .await
-        .map_err(|e| RenderError::NoAdapter {
-            backends: format!("{backends:?}"),
-            reason: e.to_string(),
-        })
+    let mut adapters = instance.enumerate_adapters(backends).await;
+    let infos: Vec<wgpu::AdapterInfo> = adapters.iter().map(wgpu::Adapter::get_info).collect();
+    let k = choose(&infos, backends)?;
+    Ok(adapters.swap_remove(k))
 }
 
 impl Renderer {

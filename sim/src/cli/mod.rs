@@ -3,6 +3,7 @@
 //! [`common`]. These modules belong to the binary (declared from `main.rs`), not to the
 //! `sim` library.
 
+pub mod adapters;
 pub mod batch;
 pub mod check;
 pub mod common;

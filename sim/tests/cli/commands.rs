@@ -336,6 +336,40 @@ fn render_writes_camera_and_overview_frames() {
 }
 
 #[test]
+fn adapters_lists_them_and_marks_the_one_frames_are_drawn_on() {
+    let o = docksim(&["adapters", "--json"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).expect("JSON");
+    let chosen: Vec<&serde_json::Value> = list.iter().filter(|a| a["chosen"] == true).collect();
+    assert_eq!(chosen.len(), 1, "{list:?}");
+    let name = chosen[0]["name"].as_str().expect("a name");
+    // `render` says which adapter drew the frame: the one marked.
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("f.png");
+    let r = docksim(&["render", SCENE, "--out", &out.display().to_string()]);
+    let rerr = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{rerr}");
+    assert!(
+        rerr.contains(&format!("on {name} (")),
+        "{rerr} does not name {name}"
+    );
+    // A name that matches nothing: refused, naming it and what there is.
+    let o = Command::new(env!("CARGO_BIN_EXE_docksim"))
+        .args(["adapters"])
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-here")
+        .current_dir(root())
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("no-such-adapter-here") && err.contains(name),
+        "{err}"
+    );
+}
+
+#[test]
 fn render_and_dataset_refuse_bad_input_clearly() {
     let dir = tempfile::tempdir().expect("tmp");
     let d = dir.path();
