@@ -31,6 +31,7 @@ trap 'rm -rf "$tmp"' EXIT
 # The adapters, one "backend<TAB>name" line each (the text listing: no JSON tool needed).
 "$DOCKSIM" adapters >&2 || { echo "gpu-compare: no adapter to measure" >&2; exit 1; }
 "$DOCKSIM" adapters | sed -n 's/^  [0-9]*: \(.*\) (\([A-Za-z0-9]*\), \([A-Za-z]*\)[;)].*/\2\t\3\t\1/p' > "$tmp/adapters.tsv"
+[ -s "$tmp/adapters.tsv" ] || { echo "gpu-compare: could not read the adapters from \`docksim adapters\`" >&2; exit 1; }
 
 # The median of a criterion bench's "time: [lo median hi]" line, in ms.
 median_ms() {

@@ -104,6 +104,7 @@ fn finished_shard(dir: &Path, runs: u64, (i, n): (u64, u64), x: f64) {
         prediction: None,
         shard: [i, n],
         model_version: sim::batch::MODEL_VERSION,
+        renderer: None,
     };
     std::fs::create_dir_all(dir).expect("mkdir");
     std::fs::write(

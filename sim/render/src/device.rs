@@ -265,6 +265,12 @@ pub fn adapters_and_choice() -> (Vec<wgpu::AdapterInfo>, Result<usize, RenderErr
     (infos, chosen)
 }
 
+/// [`choice::identity`] of the adapter a renderer made now would draw on.
+pub fn chosen_identity() -> Result<String, RenderError> {
+    let (infos, chosen) = adapters_and_choice();
+    Ok(choice::identity(&infos[chosen?]))
+}
+
 /// Which of `infos` to draw on (see [`adapters_and_choice`]).
 fn choose(infos: &[wgpu::AdapterInfo], backends: wgpu::Backends) -> Result<usize, RenderError> {
     let list = || adapter_list(infos);

@@ -390,3 +390,91 @@ fn a_failing_worker_process_stops_the_batch_resumably() {
     let summary = sim::batch::run_batch(&scene, &opts).expect("resumed");
     assert_eq!(summary.runs, 3);
 }
+
+/// Frames of two rasterizers differ pixel for pixel: a batch records the adapter that drew
+/// its runs (`batch.json`'s `renderer`), a resume on another is refused, and so is a merge
+/// of shards drawn on two, or of two model versions. A batch written before the renderer
+/// was recorded is adopted.
+#[test]
+fn batches_never_mix_runs_of_two_rasterizers_or_two_models() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let b = d.join("b");
+    fake_batch(&b, 5, 2, (0, 1), &[0, 1], 5);
+    let batch = [
+        "batch",
+        SCENE,
+        "--seed",
+        "5",
+        "--runs",
+        "2",
+        "--out",
+        &s(&b),
+    ];
+    let o = docksim(&batch);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    set_manifest_key(
+        &b.join("batch.json"),
+        "renderer",
+        Some("Some GPU (Vulkan; driver 1.0)".into()),
+    );
+    let before = tree(&b);
+    fails_with(
+        &batch,
+        "holds runs of this batch drawn on Some GPU (Vulkan; driver 1.0); this docksim would draw on",
+    );
+    assert_eq!(tree(&b), before, "a refused resume changed the folder");
+    // A new batch records the adapter `docksim adapters` marks.
+    let n = d.join("n");
+    let o = docksim(&[
+        "batch",
+        SCENE,
+        "--seed",
+        "5",
+        "--runs",
+        "1",
+        "--out",
+        &s(&n),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let listed = docksim(&["adapters", "--json"]);
+    let m: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&n.join("batch.json"))).expect("JSON");
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&listed.stdout).expect("JSON");
+    let chosen = list
+        .iter()
+        .find(|a| a["chosen"] == true)
+        .expect("one chosen");
+    let name = chosen["name"].as_str().expect("a name");
+    let r = m["renderer"].as_str().expect("a renderer");
+    assert!(r.starts_with(&format!("{name} (")), "{r} is not {name}");
+    // Shards drawn on two adapters, or by two models: not merged.
+    let (s0, s1, out) = (d.join("s0"), d.join("s1"), d.join("m"));
+    fake_batch(&s0, 5, 4, (0, 2), &[0, 2], 5);
+    fake_batch(&s1, 5, 4, (1, 2), &[1, 3], 5);
+    set_manifest_key(&s0.join("batch.json"), "renderer", Some("A (Gl)".into()));
+    set_manifest_key(
+        &s1.join("batch.json"),
+        "renderer",
+        Some("B (Vulkan)".into()),
+    );
+    let merge = ["merge", &s(&s0), &s(&s1), "--out", &s(&out)];
+    fails_with(&merge, "runs were drawn on A (Gl)");
+    assert!(!out.exists(), "a refused merge wrote its folder");
+    set_manifest_key(&s1.join("batch.json"), "model_version", Some(1.into()));
+    set_manifest_key(&s1.join("batch.json"), "renderer", Some("A (Gl)".into()));
+    fails_with(&merge, "model version");
+    // One adapter, one model (one shard from before the renderer was recorded): merged,
+    // the record naming the adapter.
+    set_manifest_key(
+        &s1.join("batch.json"),
+        "model_version",
+        Some(sim::batch::MODEL_VERSION.into()),
+    );
+    set_manifest_key(&s0.join("batch.json"), "renderer", None);
+    let o = docksim(&merge);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&out.join("batch.json"))).expect("JSON");
+    assert_eq!(m["renderer"], "A (Gl)");
+}

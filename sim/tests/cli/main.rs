@@ -77,6 +77,7 @@ fn fake_batch(
         prediction: None,
         shard: [shard.0, shard.1],
         model_version: sim::batch::MODEL_VERSION,
+        renderer: None,
     };
     std::fs::create_dir_all(dir).expect("mkdir");
     std::fs::write(
@@ -85,6 +86,18 @@ fn fake_batch(
     )
     .expect("write");
     std::fs::write(dir.join("runs.jsonl"), run_lines(indices, seed_master)).expect("write");
+}
+
+/// Sets (`Some`) or removes (`None`) the `key` of the JSON manifest `path`.
+fn set_manifest_key(path: &Path, key: &str, value: Option<serde_json::Value>) {
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(path).expect("read")).expect("JSON");
+    let o = v.as_object_mut().expect("an object");
+    match value {
+        Some(x) => o.insert(key.into(), x),
+        None => o.remove(key),
+    };
+    std::fs::write(path, serde_json::to_string_pretty(&v).expect("JSON")).expect("write");
 }
 
 fn run_lines(indices: &[u64], seed_master: u64) -> String {

@@ -275,3 +275,51 @@ fn dataset_undistorted_frames_are_the_pinhole_cameras() {
         "the lens left no trace in the distorted frame"
     );
 }
+
+/// A dataset records the adapter that drew its frames (`dataset.json`, `dataset_info.json`)
+/// and never resumes on another: the frames would mix two rasterizers' pixels. A dataset
+/// from before the renderer was recorded is resumed.
+#[test]
+fn dataset_never_mixes_frames_of_two_rasterizers() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let ds = dir.path().join("ds");
+    let args = [
+        "dataset",
+        SCENE,
+        "--frames",
+        "1",
+        "--seed",
+        "3",
+        "--out",
+        &s(&ds),
+    ];
+    let o = docksim(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&ds.join("dataset_info.json"))).expect("JSON");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&ds.join("dataset.json"))).expect("JSON");
+    let renderer = manifest["renderer"]
+        .as_str()
+        .expect("the renderer recorded");
+    assert_eq!(info["renderer"], renderer);
+    set_manifest_key(
+        &ds.join("dataset.json"),
+        "renderer",
+        Some("Some GPU (Vulkan; driver 1.0)".into()),
+    );
+    let before = tree(&ds);
+    fails_with(
+        &args,
+        "holds frames drawn on Some GPU (Vulkan; driver 1.0); this docksim would draw on",
+    );
+    assert_eq!(tree(&ds), before, "a refused resume changed the dataset");
+    set_manifest_key(&ds.join("dataset.json"), "renderer", None);
+    let o = docksim(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("1 of its 1 frames were already complete"),
+        "{err}"
+    );
+}

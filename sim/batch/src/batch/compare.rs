@@ -96,6 +96,7 @@ pub fn compare(scene: &Scene, opts: &BatchOptions) -> Result<Comparison, BatchEr
         prediction: Some(true),
         shard: [0, 1],
         model_version: MODEL_VERSION,
+        renderer: None,
     };
     let s_on = summary(&m, &on);
     let s_off = summary(

@@ -28,6 +28,22 @@ pub struct Manifest {
     /// manifest has none).
     #[serde(default = "first_model_version")]
     pub model_version: u32,
+    /// The adapter that drew the frames ([`crate::render::device::choice::identity`]);
+    /// `None` in a manifest written before docksim recorded it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renderer: Option<String>,
+}
+
+impl Manifest {
+    /// The two renderers when runs of `self` and of `other` (two shards, or a folder and
+    /// a resume) cannot be mixed on their account: both known and not the same (frames of
+    /// two rasterizers differ pixel for pixel).
+    pub fn renderer_clash(&self, other: &Manifest) -> Option<(String, String)> {
+        match (&self.renderer, &other.renderer) {
+            (Some(a), Some(b)) if a != b => Some((a.clone(), b.clone())),
+            _ => None,
+        }
+    }
 }
 
 fn first_model_version() -> u32 {

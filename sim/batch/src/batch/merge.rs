@@ -118,6 +118,22 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Summary
                 first.runs,
                 first.prediction,
             ) == (m.scene_hash.as_str(), m.master_seed, m.runs, m.prediction);
+            if first.model_version != m.model_version {
+                return Err(BatchError::Merge(format!(
+                    "{} holds runs of docksim model version {}, {} of version {} (`MODEL_VERSION`): their runs are not one batch",
+                    dirs[0].display(),
+                    first.model_version,
+                    d.display(),
+                    m.model_version
+                )));
+            }
+            if let Some((a, b)) = first.renderer_clash(&m) {
+                return Err(BatchError::Merge(format!(
+                    "{}'s runs were drawn on {a}, {}'s on {b}: frames of two rasterizers differ pixel for pixel, so their runs are not one batch",
+                    dirs[0].display(),
+                    d.display()
+                )));
+            }
             if !same {
                 return Err(BatchError::Merge(format!(
                     "{} is scene {} {} seed {} ({} runs), {} is scene {} {} seed {} ({} runs)",
@@ -132,6 +148,13 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, partial: bool) -> Result<Summary
                     m.master_seed,
                     m.runs
                 )));
+            }
+            // The merged record names the renderer any shard recorded.
+            if first.renderer.is_none() && m.renderer.is_some() {
+                manifest = Some(Manifest {
+                    renderer: m.renderer.clone(),
+                    ..first.clone()
+                });
             }
         } else {
             manifest = Some(m.clone());

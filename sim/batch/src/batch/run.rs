@@ -207,6 +207,9 @@ pub fn run_batch_counted(
     crate::check::check(scene)
         .map_err(|e| BatchError::Option(format!("the scene is refused: {e}")))?;
     crate::output::check_dir(&opts.out).map_err(|e| path_err(&opts.out, e))?;
+    // The adapter the runs' frames will be drawn on (refused now, before a folder is
+    // made, when there is none).
+    let renderer = crate::render::device::chosen_identity()?;
     fs::create_dir_all(&opts.out)
         .map_err(|e| io_err(&opts.out, format!("cannot create it: {e}")))?;
     let _lock = lock_folder(&opts.out)?;
@@ -218,6 +221,7 @@ pub fn run_batch_counted(
         prediction: opts.prediction,
         shard: [opts.shard.0, opts.shard.1],
         model_version: MODEL_VERSION,
+        renderer: Some(renderer),
     };
     let mpath = opts.out.join("batch.json");
     let rpath = opts.out.join("runs.jsonl");
@@ -249,6 +253,13 @@ pub fn run_batch_counted(
         None
     };
     if let Some(old) = old {
+        let clash = old.renderer_clash(&manifest);
+        // The batches compared but for their renderers (a manifest written before the
+        // renderer was recorded has none: its runs are adopted).
+        let old = Manifest {
+            renderer: manifest.renderer.clone(),
+            ..old
+        };
         if old != manifest
             && old.shard != manifest.shard
             && (Manifest {
@@ -290,6 +301,14 @@ pub fn run_batch_counted(
                     manifest.runs,
                     manifest.prediction,
                     manifest.shard
+                ),
+            ));
+        }
+        if let Some((was, now)) = clash {
+            return Err(io_err(
+                &mpath,
+                format!(
+                    "holds runs of this batch drawn on {was}; this docksim would draw on {now}: frames of two rasterizers differ pixel for pixel, so their runs would not be one batch; resume on that adapter (`docksim adapters`, `WGPU_ADAPTER_NAME`, `WGPU_BACKEND`) or use another --out"
                 ),
             ));
         }

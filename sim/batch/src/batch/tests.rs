@@ -211,6 +211,7 @@ fn summary_ignores_duplicates_and_wall_time() {
         prediction: None,
         shard: [0, 1],
         model_version: MODEL_VERSION,
+        renderer: None,
     };
     let line = |i: u64, o: &str, e: Option<f64>, w: f64| RunLine {
         docking_error_mm: e,

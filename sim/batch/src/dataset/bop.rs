@@ -311,6 +311,7 @@ pub(super) fn write_dataset_files(
         "randomize_noise": manifest.randomize_noise,
         "occluded_fraction": manifest.occluded_fraction,
         "render_version": manifest.render_version,
+        "renderer": manifest.renderer,
         "domain_randomization": manifest.domain,
         "scene_noise": {
             "pixel_sigma": scene.noise.pixel_sigma,

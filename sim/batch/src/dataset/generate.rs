@@ -231,6 +231,9 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         )));
     }
     crate::check::check(scene)?;
+    // The adapter the frames will be drawn on (refused now, before a folder is made,
+    // when there is none).
+    let renderer = crate::render::device::chosen_identity()?;
     let manifest = DatasetManifest {
         scene: scene.name.clone(),
         scene_hash: crate::batch::scene_hash(scene),
@@ -242,6 +245,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
         split: opts.split.clone(),
         render_version: RENDER_VERSION,
         domain: opts.domain,
+        renderer: Some(renderer),
     };
     let refused = |source: FolderError| DatasetError::Folder {
         path: opts.out.clone(),

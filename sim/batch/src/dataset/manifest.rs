@@ -37,6 +37,10 @@ pub struct DatasetManifest {
     /// `--randomize-materials`, `--randomize-backdrop`, `--distractors`.
     #[serde(default)]
     pub domain: DomainRandomization,
+    /// The adapter that drew the frames ([`crate::render::device::choice::identity`]);
+    /// `None` in a manifest written before docksim recorded it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renderer: Option<String>,
 }
 
 /// What the frames look like, bumped whenever the same scene, seed and options would
@@ -131,6 +135,19 @@ pub enum FolderError {
         /// This docksim's.
         new: u32,
     },
+    /// It holds frames drawn on another adapter (another rasterizer, or another version
+    /// of its driver): they differ pixel for pixel.
+    #[error(
+        "holds frames drawn on {}; this docksim would draw on {}: frames of two rasterizers differ pixel for pixel, so one dataset would mix them; resume on that adapter (`docksim adapters`, `WGPU_ADAPTER_NAME`, `WGPU_BACKEND`) or use another --out",
+        crate::scene::printable(.old),
+        crate::scene::printable(.new)
+    )]
+    OtherRenderer {
+        /// The folder's.
+        old: String,
+        /// This docksim's.
+        new: String,
+    },
     /// It holds a dataset of another domain randomization.
     #[error(
         "holds another dataset (domain randomization {old:?}); this one is {new:?}: use another --out"
@@ -217,6 +234,16 @@ pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, Fo
             path: mpath.clone(),
             source,
         })?;
+    let clash = match (&old.renderer, &m.renderer) {
+        (Some(a), Some(b)) if a != b => Some((a.clone(), b.clone())),
+        _ => None,
+    };
+    // Compared but for the renderer (a manifest from before it was recorded has none:
+    // its frames are adopted).
+    let old = DatasetManifest {
+        renderer: m.renderer.clone(),
+        ..old
+    };
     if old != *m && old.split != m.split {
         return Err(FolderError::OtherSplit {
             old: old.split,
@@ -240,6 +267,9 @@ pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, Fo
             old: Box::new(old),
             new: Box::new(m.clone()),
         });
+    }
+    if let Some((old, new)) = clash {
+        return Err(FolderError::OtherRenderer { old, new });
     }
     Ok(true)
 }

@@ -48,8 +48,9 @@ randomized: {noise}. Domain randomization: materials {materials}, backdrop {back
 up to {distractors} distractors a frame. Camera effects of the scene's `noise` section apply.
 
 ## Files
-- `dataset.json`: the manifest (resume key). `dataset_info.json`: the same with the
-  docksim version ({version}), the split, `depth_scale`, the keypoint names.
+- `dataset.json`: the manifest (resume key; `renderer` names the adapter that drew the
+  frames). `dataset_info.json`: the same with the docksim version ({version}), the split,
+  `depth_scale`, the keypoint names.
 - `camera.json`: BOP's dataset camera: `fx`, `fy`, `cx`, `cy` (OpenCV pixel convention),
   `width`, `height`, `depth_scale`, and `cam_dist`.
 - `{split}/000000/` (BOP's split/scene layout; `--split` names the split):

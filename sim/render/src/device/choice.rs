@@ -62,6 +62,23 @@ pub fn preferred(adapters: &[wgpu::AdapterInfo], preference: Preference) -> Opti
     (0..adapters.len()).min_by_key(|&k| (rank(&adapters[k], preference), k))
 }
 
+/// What names an adapter's rasterizer for a record: its name, backend and driver (the
+/// driver's version included), e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Gl; 4.5 (Core
+/// Profile) Mesa 22.3.6)`. Frames of two adapters, or of two versions of one driver, are
+/// not the same pixel for pixel, so a batch or dataset records it and refuses to mix.
+pub fn identity(info: &wgpu::AdapterInfo) -> String {
+    let driver = [info.driver.as_str(), info.driver_info.as_str()]
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .collect::<Vec<_>>()
+        .join(", ");
+    if driver.is_empty() {
+        format!("{} ({:?})", info.name, info.backend)
+    } else {
+        format!("{} ({:?}; {driver})", info.name, info.backend)
+    }
+}
+
 /// The index of the adapter whose name holds `wanted` (case-insensitive), if any.
 pub fn named(adapters: &[wgpu::AdapterInfo], wanted: &str) -> Option<usize> {
     let lower = wanted.to_lowercase();
