@@ -477,4 +477,19 @@ fn batches_never_mix_runs_of_two_rasterizers_or_two_models() {
     let m: serde_json::Value =
         serde_json::from_slice(&read_bytes(&out.join("batch.json"))).expect("JSON");
     assert_eq!(m["renderer"], "A (Gl)");
+    // The same merge again into its folder: accepted, also when its record is from before
+    // the renderer was recorded; shards drawn on another adapter: refused there.
+    let record = out.join("merge.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&read_bytes(&record)).expect("JSON");
+    v["merge_of"]
+        .as_object_mut()
+        .expect("the merged batch")
+        .remove("renderer");
+    std::fs::write(&record, serde_json::to_string_pretty(&v).expect("JSON")).expect("write");
+    let o = docksim(&merge);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for d in [&s0, &s1] {
+        set_manifest_key(&d.join("batch.json"), "renderer", Some("C (Vulkan)".into()));
+    }
+    fails_with(&merge, "holds a merge of this batch's runs drawn on A (Gl)");
 }
