@@ -273,14 +273,16 @@ pub fn chosen_identity() -> Result<String, RenderError> {
 
 /// Which of `infos` to draw on (see [`adapters_and_choice`]).
 fn choose(infos: &[wgpu::AdapterInfo], backends: wgpu::Backends) -> Result<usize, RenderError> {
-    let list = || adapter_list(infos);
+    let preference = choice::Preference::from_env();
     if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
-        return choice::named(infos, &wanted).ok_or_else(|| RenderError::AdapterNotNamed {
-            wanted,
-            found: list(),
+        return choice::named(infos, &wanted, preference).ok_or_else(|| {
+            RenderError::AdapterNotNamed {
+                wanted,
+                found: adapter_list(infos),
+            }
         });
     }
-    choice::preferred(infos, choice::Preference::from_env()).ok_or_else(|| RenderError::NoAdapter {
+    choice::preferred(infos, preference).ok_or_else(|| RenderError::NoAdapter {
         backends: format!("{backends:?}"),
         reason: "wgpu enumerated none".into(),
     })

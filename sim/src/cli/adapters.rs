@@ -39,11 +39,7 @@ pub fn run(args: AdaptersArgs) -> Result<()> {
             } else {
                 ""
             };
-            let driver = [i.driver.as_str(), i.driver_info.as_str()]
-                .into_iter()
-                .filter(|s| !s.is_empty())
-                .collect::<Vec<_>>()
-                .join(", ");
+            let driver = sim::render::device::choice::driver(i);
             println!(
                 "  {k}: {} ({:?}, {:?}{}){mark}",
                 sim::scene::printable(&i.name),

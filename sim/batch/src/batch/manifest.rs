@@ -39,10 +39,16 @@ impl Manifest {
     /// a resume) cannot be mixed on their account: both known and not the same (frames of
     /// two rasterizers differ pixel for pixel).
     pub fn renderer_clash(&self, other: &Manifest) -> Option<(String, String)> {
-        match (&self.renderer, &other.renderer) {
-            (Some(a), Some(b)) if a != b => Some((a.clone(), b.clone())),
-            _ => None,
-        }
+        renderers_clash(self.renderer.as_deref(), other.renderer.as_deref())
+    }
+}
+
+/// Two recorded renderers (a batch's or a dataset's, and this docksim's), when both are
+/// known and not the same: frames of the two cannot be mixed.
+pub(crate) fn renderers_clash(old: Option<&str>, new: Option<&str>) -> Option<(String, String)> {
+    match (old, new) {
+        (Some(a), Some(b)) if a != b => Some((a.to_owned(), b.to_owned())),
+        _ => None,
     }
 }
 

@@ -57,21 +57,19 @@ fn merge_target_refusal(out: &Path, m: &Manifest) -> Option<String> {
             .ok()
             .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
             .and_then(|v| serde_json::from_value::<Manifest>(v.get("merge_of")?.clone()).ok());
+    // Compared but for the renderer (a record from before it was recorded names none).
+    let same_batch = |p: &Manifest| {
+        Manifest {
+            renderer: m.renderer.clone(),
+            ..p.clone()
+        } == *m
+    };
     match previous {
-        Some(p) if p.renderer_clash(m).is_some() => p.renderer_clash(m).map(|(was, now)| {
+        Some(p) if same_batch(&p) => p.renderer_clash(m).map(|(was, now)| {
             format!(
                 "holds a merge of this batch's runs drawn on {was}; these shards were drawn on {now}: merge into a new or empty folder"
             )
         }),
-        // A record from before the renderer was recorded names none.
-        Some(p)
-            if Manifest {
-                renderer: m.renderer.clone(),
-                ..p.clone()
-            } == *m =>
-        {
-            None
-        }
         Some(p) => Some(format!(
             "holds the merge of another batch (scene {} {}, seed {}, {} runs): merge into a new or empty folder",
             p.scene, p.scene_hash, p.master_seed, p.runs

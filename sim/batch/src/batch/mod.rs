@@ -35,6 +35,7 @@ use crate::scene::Scene;
 pub use compare::{Comparison, PairTable, compare};
 pub use draw::{MAX_REDRAWS, RunDraw, draw_run};
 pub use manifest::Manifest;
+pub(crate) use manifest::renderers_clash;
 pub use merge::{merge, merge_with};
 pub use run::{RunLine, run_batch, run_batch_counted, run_one};
 pub use shard::{shard_from, shard_from_env};

@@ -234,10 +234,7 @@ pub(super) fn dataset_folder(out: &Path, m: &DatasetManifest) -> Result<bool, Fo
             path: mpath.clone(),
             source,
         })?;
-    let clash = match (&old.renderer, &m.renderer) {
-        (Some(a), Some(b)) if a != b => Some((a.clone(), b.clone())),
-        _ => None,
-    };
+    let clash = crate::batch::renderers_clash(old.renderer.as_deref(), m.renderer.as_deref());
     // Compared but for the renderer (a manifest from before it was recorded has none:
     // its frames are adopted).
     let old = DatasetManifest {

@@ -1,9 +1,10 @@
 //! Which adapter the renderer draws on, among those wgpu finds.
 //!
 //! wgpu's own choice (`request_adapter` with no power preference) is the first adapter it
-//! enumerates, and on a Linux machine with a GPU and Mesa's Vulkan drivers the first is
-//! often lavapipe (the loader lists its ICD files by name): a GPU user would render on the
-//! CPU without knowing. docksim ranks the adapters itself, by device type: a discrete GPU,
+//! enumerates, and on a Linux machine with Mesa's Vulkan drivers beside a GPU's that can be
+//! lavapipe (the Vulkan loader reads the drivers' manifests in its own order; with Mesa's
+//! drivers installed here, lavapipe was listed first): a GPU user would render on the CPU
+//! without knowing. docksim ranks the adapters itself, by device type: a discrete GPU,
 //! then an integrated one (the other way round with `WGPU_POWER_PREF=low`), a virtual one,
 //! one of unknown type (wgpu's GL backend cannot tell a discrete GPU from others), and
 //! last a CPU rasterizer. Among CPU rasterizers Mesa's llvmpipe on GL comes first: it
@@ -12,7 +13,7 @@
 //! Vulkan comes before GL. Ties keep wgpu's order.
 //!
 //! `WGPU_ADAPTER_NAME` (a case-insensitive substring of the name) and `WGPU_BACKEND`
-//! override the ranking: the named adapter, or the best of the backends allowed.
+//! narrow the choice: the best ranked of the adapters so named, on the backends allowed.
 
 /// The power preference `WGPU_POWER_PREF` states (`low`, `high`, `none`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -67,11 +68,7 @@ pub fn preferred(adapters: &[wgpu::AdapterInfo], preference: Preference) -> Opti
 /// Profile) Mesa 22.3.6)`. Frames of two adapters, or of two versions of one driver, are
 /// not the same pixel for pixel, so a batch or dataset records it and refuses to mix.
 pub fn identity(info: &wgpu::AdapterInfo) -> String {
-    let driver = [info.driver.as_str(), info.driver_info.as_str()]
-        .into_iter()
-        .filter(|s| !s.is_empty())
-        .collect::<Vec<_>>()
-        .join(", ");
+    let driver = driver(info);
     if driver.is_empty() {
         format!("{} ({:?})", info.name, info.backend)
     } else {
@@ -79,12 +76,27 @@ pub fn identity(info: &wgpu::AdapterInfo) -> String {
     }
 }
 
-/// The index of the adapter whose name holds `wanted` (case-insensitive), if any.
-pub fn named(adapters: &[wgpu::AdapterInfo], wanted: &str) -> Option<usize> {
+/// An adapter's driver and its version (`driver`, `driver_info`), comma-separated; empty
+/// when wgpu gives neither.
+pub fn driver(info: &wgpu::AdapterInfo) -> String {
+    [info.driver.as_str(), info.driver_info.as_str()]
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The index of the best ranked adapter whose name holds `wanted` (case-insensitive), if
+/// any: llvmpipe's name is the same on GL and on Vulkan (lavapipe).
+pub fn named(
+    adapters: &[wgpu::AdapterInfo],
+    wanted: &str,
+    preference: Preference,
+) -> Option<usize> {
     let lower = wanted.to_lowercase();
-    adapters
-        .iter()
-        .position(|a| a.name.to_lowercase().contains(&lower))
+    (0..adapters.len())
+        .filter(|&k| adapters[k].name.to_lowercase().contains(&lower))
+        .min_by_key(|&k| (rank(&adapters[k], preference), k))
 }
 
 #[cfg(test)]
@@ -190,8 +202,23 @@ mod tests {
             ),
             info("NVIDIA H100", DeviceType::DiscreteGpu, Backend::Vulkan),
         ];
-        assert_eq!(named(&found, "nvidia"), Some(1));
-        assert_eq!(named(&found, "LLVMPIPE"), Some(0));
-        assert_eq!(named(&found, "radeon"), None);
+        let p = Preference::default();
+        assert_eq!(named(&found, "nvidia", p), Some(1));
+        assert_eq!(named(&found, "LLVMPIPE", p), Some(0));
+        assert_eq!(named(&found, "radeon", p), None);
+        // One name on two backends: the better ranked (llvmpipe on GL before lavapipe).
+        let twice = [
+            info(
+                "llvmpipe (LLVM 15.0.6, 256 bits)",
+                DeviceType::Cpu,
+                Backend::Vulkan,
+            ),
+            info(
+                "llvmpipe (LLVM 15.0.6, 256 bits)",
+                DeviceType::Cpu,
+                Backend::Gl,
+            ),
+        ];
+        assert_eq!(named(&twice, "llvmpipe", p), Some(1));
     }
 }
