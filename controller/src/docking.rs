@@ -128,6 +128,10 @@ pub trait DockingController {
     fn frames_dropped(&self) -> usize {
         0
     }
+    /// Times it put its final move off for another frame.
+    fn catches_put_off(&self) -> usize {
+        0
+    }
 }
 
 /// The paper's controller: [`Locator`] (III-A1, III-B) and [`Chaser`] (III-A2, IV).
@@ -263,5 +267,9 @@ impl DockingController for PaperController {
 
     fn frames_dropped(&self) -> usize {
         self.chaser.dropped_measurements()
+    }
+
+    fn catches_put_off(&self) -> usize {
+        self.chaser.catches_put_off()
     }
 }

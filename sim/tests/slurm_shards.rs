@@ -87,6 +87,7 @@ fn run_line(k: u64, x: f64) -> String {
         frames_located: 10,
         collisions: 0,
         blind_s: None,
+        catches_put_off: 0,
         params: serde_json::json!({"frequency_scale": x, "amplitude_scale": 1.0 / (x + k as f64)}),
         wall_s: 0.5,
     };

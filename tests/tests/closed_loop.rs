@@ -188,6 +188,30 @@ fn z_motion_docks_with_amplitude_and_frequency_30_percent_off() {
 }
 
 #[test]
+fn sim_study_docks_with_amplitude_and_frequency_30_percent_off() {
+    // T_s = 0.5 s with the Kalman filter. At (×1.3, ×1.3) the filter carried on past the
+    // target's turning point, so the phase-3 pose was aimed 4 mm off; the frame taken as
+    // the final move began showed the mechanism's edge F 0.3 mm inside a rear tire's
+    // sight line and was dropped, the move was blind from the frame before (0.86 s), the
+    // prediction 8.7 mm off at contact, and a rear tire struck its cradle's V. The move
+    // now waits at phase 3 while F's clearance to the predicted sight lines, less the
+    // predictor's miss on the newest frame, is under the 1 mm the chaser needs to trust
+    // a frame (the catch gate).
+    for (amp, freq) in [(0.7, 0.7), (0.7, 1.3), (1.3, 0.7), (1.3, 1.3)] {
+        let s = scaled("sim-study.json", amp, freq);
+        let rec = run(&s, None);
+        eprintln!(
+            "amplitude ×{amp}, frequency ×{freq}: {} put off",
+            rec.metrics.catches_put_off
+        );
+        assert_docks_briefly_blind(&s, &rec);
+        if (amp, freq) == (1.3, 1.3) {
+            assert!(rec.metrics.catches_put_off >= 1, "the gate never acted");
+        }
+    }
+}
+
+#[test]
 fn compound_docks_with_amplitude_and_frequency_30_percent_off() {
     // At +30 % amplitude a front tire's image touches a rear one's at the start: the scene
     // check refused it while the vision could not separate them; the outline fit's cold

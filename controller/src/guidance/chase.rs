@@ -184,7 +184,17 @@ pub struct Chaser {
     /// A re-plan's jump in X, Y and attitude, faded out over T_s from its time: (time,
     /// last command − new plan's pose).
     blend: Option<(f64, ChaserPose)>,
+    /// The predictor as it stood after each of the last [`PAST_PREDICTORS`] measurements
+    /// before the newest, with that measurement's frame time: what it would have
+    /// predicted for the newest frame ([`Self::blind_error_mm`]).
+    past: std::collections::VecDeque<(f64, PosePredictor)>,
+    /// Final moves put off by the catch gate.
+    gated: usize,
 }
+
+/// How many past predictor states the chaser keeps: [`Chaser::blind_error_mm`] reads the
+/// predictions made from the last two frames before the newest.
+pub const PAST_PREDICTORS: usize = 2;
 
 /// How long the chaser keeps its own past poses, s (longer than any solve latency).
 pub const OWN_HISTORY_S: f64 = 2.0;
@@ -233,6 +243,8 @@ impl Chaser {
             catch_started_s: None,
             own_history: std::collections::VecDeque::new(),
             blend: None,
+            past: std::collections::VecDeque::new(),
+            gated: 0,
             p: params,
         }
     }
@@ -289,14 +301,44 @@ impl Chaser {
             self.dropped += 1;
             return None;
         }
+        let before = self.predictor.clone();
         let r = self.predictor.update(taken_at_s, pose);
         if r == UpdateOutcome::Accepted {
+            if let Some(t) = self.last_taken_s
+                && t < taken_at_s
+            {
+                self.past.push_back((t, before));
+                if self.past.len() > PAST_PREDICTORS {
+                    self.past.pop_front();
+                }
+            }
             self.last_taken_s = Some(taken_at_s);
             self.accepted += 1;
             self.last_pose_arrival_s = Some(now_s);
             self.fresh = true;
         }
         Some(r)
+    }
+
+    /// How many times the final move was put off by the catch gate (the frame taken as
+    /// it began might not have been trusted).
+    pub fn catches_put_off(&self) -> usize {
+        self.gated
+    }
+
+    /// The predictor's own error at a blind horizon of `horizon_s`, measured on the
+    /// newest frame: |its Z − the Z predicted for it from the frames up to the newest
+    /// one at least `horizon_s` older|, mm. `None` when no kept state is that old.
+    pub fn blind_error_mm(&self, horizon_s: f64) -> Option<f64> {
+        let (t_new, newest) = self.predictor.latest()?;
+        let (_, past) = self
+            .past
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= t_new - horizon_s + 1e-6)?;
+        past.predict_z(t_new)
+            .map(|z| (newest.position_mm.z - z).abs())
+            .filter(|e| e.is_finite())
     }
 
     /// The chaser's own pose now, from its leg encoders (its own state, not the world's).
@@ -417,8 +459,18 @@ impl Chaser {
                         Some(a) => (pose.position_mm.z - a.position_mm.z) / POISE_RATE_DT_S,
                         None => 0.0,
                     };
-                    self.begin_catch(t_s, pose, v0);
-                    return self.step_at(now_s, t_s);
+                    if !self.move_start_frame_at_risk(t_s) {
+                        self.begin_catch(t_s, pose, v0);
+                        return self.step_at(now_s, t_s);
+                    }
+                    // The frame taken as the move began might not be trusted: wait at
+                    // phase 3 for the next frame.
+                    self.aim = self.predictor.predict(t_s);
+                    let lead = self.p.command_lead_s;
+                    self.stage = Stage::Poised {
+                        until_s: self.next_frame_s(t_s + 1e-6) + 0.5 * lead,
+                    };
+                    self.gated += 1;
                 }
                 Command {
                     pose,
@@ -568,6 +620,56 @@ impl Chaser {
         let plan = self.plan_for(t_s)?;
         self.aim = self.predictor.predict(t_s);
         Some(self.pose_on_plan(&plan, self.stop_z(&plan)))
+    }
+
+    /// The catch gate: whether the frame taken as a final move begins (at command time
+    /// `t_s`) may be one the chaser will not trust, because of the predictor's own miss.
+    ///
+    /// The move's first set point goes out before that frame is taken (with a command
+    /// lead), so the frame is trusted only if the encoders then keep the mechanism's edge
+    /// F at least [`FRAME_CLEARANCE_MM`] below the sight lines to the rear tires. The
+    /// chaser knows F's clearance to the tires *predicted* for that frame; the real tires
+    /// are off by the predictor's miss, which the newest frame measured one frame period
+    /// ahead ([`Self::blind_error_mm`]; a tire's sight line moves at F by less than the
+    /// tire does). When that clearance less the miss is under the trust margin, the frame
+    /// may be dropped, and the move would be blind from the frame before, a frame period
+    /// longer, with a predictor just seen to be off: the move waits for the next frame.
+    /// Not gated: prediction off (the paper's track 1, flown as the paper does); no
+    /// command lead (the frame is taken before the move's first set point: the plan
+    /// vouches for it); no encoder reading or too few frames to check; and F within the
+    /// margin of the predicted sight lines already (no wait would change that). A
+    /// predictor that keeps missing by that much keeps the chaser waiting at phase 3,
+    /// clear of the tires, until the episode's time runs out.
+    fn move_start_frame_at_risk(&self, t_s: f64) -> bool {
+        let ts = self.p.pose_period_s;
+        if self.p.predictor == PredictorKind::Off || self.p.command_lead_s <= 0.0 || ts <= 0.0 {
+            return false;
+        }
+        let (Some(last), Some(own)) = (self.last_taken_s, self.own) else {
+            return false;
+        };
+        let frame = last + ((t_s - last) / ts + 1e-9).floor().max(0.0) * ts;
+        let (Some(gear), Some(miss)) = (self.predictor.predict(frame), self.blind_error_mm(ts))
+        else {
+            return false;
+        };
+        let centres = self.p.gear.tire_centres();
+        let clearance = [centres[2], centres[3]]
+            .iter()
+            .map(|&c| {
+                sight_line_clearance(
+                    &self.p.mechanism,
+                    &own,
+                    DVec3::ZERO,
+                    gear.to_nav(c),
+                    self.p.gear.tire_radius_mm,
+                )
+                .unwrap_or(f64::NAN)
+            })
+            .fold(f64::INFINITY, f64::min);
+        clearance.is_finite()
+            && clearance >= FRAME_CLEARANCE_MM
+            && clearance - miss < FRAME_CLEARANCE_MM
     }
 
     /// Starts the final move at `t_s` from `from` (Z velocity `v0`).
@@ -904,6 +1006,101 @@ mod tests {
             eprintln!("{kind:?}: lock at {t:.2} s, Z error {err:.2} mm");
             assert!(err < 4.0, "{kind:?}: {err} mm");
         }
+    }
+
+    /// T_s = 0.5 s and the paper's sinusoid 1.3 times larger and faster, frames solved
+    /// 0.2 s after they are taken, set points one command period (0.04 s) ahead and
+    /// reached exactly (the encoders read each set point when its time comes), a final
+    /// move of `final_speed` mm/s: each catch's start (time, and whether its first frame
+    /// was then at risk) and the moves put off.
+    fn fly_fast(kind: PredictorKind, final_speed: f64, lead: f64) -> (Vec<(f64, bool)>, usize) {
+        let mut p = params(kind);
+        p.pose_period_s = 0.5;
+        p.final_speed_mm_s = final_speed;
+        p.command_lead_s = lead;
+        let mut c = Chaser::new(p);
+        let w = std::f64::consts::TAU * 0.15 * 1.3;
+        let pose = |t: f64| GearPose {
+            position_mm: DVec3::new(400.0, 0.0, -111.2 + 1.3 * 19.0 * (w * t).sin()),
+            ..GearPose::default()
+        };
+        let (ts, lat, dt) = (0.5, 0.2, 0.04);
+        let (mut next_frame, mut t) = (0.0, 0.0);
+        let mut pending: Vec<f64> = Vec::new();
+        let mut catches = Vec::new();
+        let mut set_points: std::collections::VecDeque<(f64, ChaserPose)> = Default::default();
+        while t < 30.0 {
+            // The encoders: the set point whose time has come.
+            while set_points.len() > 1 && set_points[1].0 <= t + 1e-9 {
+                set_points.pop_front();
+            }
+            let own = set_points
+                .front()
+                .filter(|(at, _)| *at <= t + 1e-9)
+                .map(|(_, p)| *p);
+            c.own_pose_at(t, own);
+            while next_frame <= t + 1e-9 {
+                pending.push(next_frame);
+                next_frame += ts;
+            }
+            pending.retain(|&taken| {
+                if taken + lat <= t + 1e-9 {
+                    c.measurement(t, taken, Some(&pose(taken)));
+                    false
+                } else {
+                    true
+                }
+            });
+            let poised = matches!(c.stage(), Stage::Poised { .. });
+            let cmd = c.step(t);
+            set_points.push_back((t + lead, cmd.pose));
+            if poised && matches!(c.stage(), Stage::Catching { .. }) {
+                catches.push((t, c.move_start_frame_at_risk(t + lead)));
+            }
+            if cmd.lock {
+                return (catches, c.catches_put_off());
+            }
+            t += dt;
+        }
+        panic!("no lock in 30 s");
+    }
+
+    #[test]
+    fn the_final_move_waits_while_its_first_frame_might_not_be_trusted() {
+        // Near the turning points the Kalman filter misses this motion by more than F's
+        // clearance to the predicted sight lines allows: the frame taken as the move
+        // would begin might be dropped, so the move waits for a frame that is not at risk.
+        let kal = PredictorKind::Kalman(Default::default());
+        let (catches, put_off) = fly_fast(kal, 150.0, 0.04);
+        eprintln!("catches {catches:?}, {put_off} put off");
+        assert!(put_off >= 1, "the gate never acted");
+        assert_eq!(catches.len(), 1);
+        assert!(!catches[0].1, "caught with its first frame at risk");
+        // Not gated: with no command lead (the frame comes before the move's first set
+        // point), and with prediction off.
+        for (kind, lead) in [(kal, 0.0), (PredictorKind::Off, 0.04)] {
+            let (_, put_off) = fly_fast(kind, 150.0, lead);
+            assert_eq!(put_off, 0, "{kind:?}, lead {lead} s");
+        }
+    }
+
+    #[test]
+    fn blind_error_is_the_prediction_from_older_frames_checked_on_the_newest() {
+        let mut c = Chaser::new(params(PredictorKind::Linear));
+        let at = |z: f64| GearPose {
+            position_mm: DVec3::new(400.0, 0.0, z),
+            ..GearPose::default()
+        };
+        assert_eq!(c.blind_error_mm(0.26), None);
+        for (k, z) in [-111.2, -112.2, -113.2, -110.2].iter().enumerate() {
+            c.measurement(0.3 + 0.26 * k as f64, 0.26 * k as f64, Some(&at(*z)));
+        }
+        // From frames 0-2 (1 mm a frame), frame 3 was predicted at -114.2: 4 mm off.
+        assert!((c.blind_error_mm(0.26).unwrap() - 4.0).abs() < 1e-9);
+        // From frames 0-1, two frames ahead: -114.2 too.
+        assert!((c.blind_error_mm(0.52).unwrap() - 4.0).abs() < 1e-9);
+        // No state kept from three frames back.
+        assert_eq!(c.blind_error_mm(0.78), None);
     }
 
     #[test]

@@ -753,6 +753,7 @@ mod tests {
                 frames: 46,
                 frames_located: 45,
                 frames_dropped: 0,
+                catches_put_off: 0,
                 frames_in_part: 0,
                 frames_in_part_retried: 0,
                 blind_s: Some(0.41),

@@ -121,6 +121,10 @@ pub struct Metrics {
     pub frames_located: usize,
     /// Poses the controller dropped: their frame was taken after the final move began.
     pub frames_dropped: usize,
+    /// Times the final move was put off for another frame: the predictor had missed the
+    /// newest frame, from as far back as the move would be blind, by more than half the
+    /// capture envelope ([`controller::guidance::chase::CATCH_GATE_MM`]).
+    pub catches_put_off: usize,
     /// Frames the controller took as its region of interest alone (the camera effects
     /// computed only there, [`controller::docking::DockingController::frame_region`]).
     pub frames_in_part: usize,

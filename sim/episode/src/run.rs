@@ -539,6 +539,7 @@ fn fly(
     );
     metrics.blind_s = blind_s;
     metrics.frames_dropped = controller.frames_dropped();
+    metrics.catches_put_off = controller.catches_put_off();
     metrics.frames_in_part = partial_frames;
     metrics.frames_in_part_retried = partial_retries;
     let settings = EpisodeSettings {
@@ -615,6 +616,7 @@ fn metrics(
         frames: frames.len(),
         frames_located: frames.iter().filter(|f| f.located).count(),
         frames_dropped: 0,
+        catches_put_off: 0,
         frames_in_part: 0,
         frames_in_part_retried: 0,
         blind_s: None,

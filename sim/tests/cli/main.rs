@@ -116,6 +116,7 @@ fn run_lines(indices: &[u64], seed_master: u64) -> String {
             frames_located: 10,
             collisions: 0,
             blind_s: None,
+            catches_put_off: 0,
             params: serde_json::json!({}),
             wall_s: 0.5,
         };

@@ -50,6 +50,9 @@ pub struct RunLine {
     /// Blind time before the lock attempt, s.
     #[serde(default)]
     pub blind_s: Option<f64>,
+    /// Times the final move was put off for another frame (the catch gate).
+    #[serde(default)]
+    pub catches_put_off: usize,
     /// The values drawn for this run.
     pub params: Value,
     /// Wall time, s (not in the summary).
@@ -77,6 +80,7 @@ impl RunLine {
             frames_located: rec.metrics.frames_located,
             collisions: rec.metrics.collisions.len(),
             blind_s: rec.metrics.blind_s,
+            catches_put_off: rec.metrics.catches_put_off,
             params,
             wall_s: rec.wall_s,
         }
@@ -103,6 +107,7 @@ impl RunLine {
             frames_located: 0,
             collisions: 0,
             blind_s: None,
+            catches_put_off: 0,
             params,
             wall_s: 0.0,
         }
