@@ -63,13 +63,37 @@ pub fn decimate_gray(frame: &Frame<'_>, scale: usize, out: &mut Grid) {
         }
         return;
     }
-    let (o1, o2, mid) = (scale / 4, (3 * scale) / 4, scale / 2);
-    for j in 0..h {
-        let row = &data[(j * scale + mid) * stride..(j * scale + mid + 1) * stride];
-        for i in 0..w {
-            let (x1, x2) = ((i * scale + o1) * c, (i * scale + o2) * c);
-            let sum = luma(&row[x1..x1 + c]) + luma(&row[x2..x2 + c]);
-            out.data.push(((sum + 256) >> 9) as u8);
+    out.data.resize(w * h, 0);
+    match c {
+        1 => decimate_cells::<1>(data, stride, scale, w, &mut out.data),
+        3 => decimate_cells::<3>(data, stride, scale, w, &mut out.data),
+        _ => decimate_cells::<4>(data, stride, scale, w, &mut out.data),
+    }
+}
+
+/// [`decimate_gray`]'s cells for `C` channels a pixel, `scale` > 1: one output row per
+/// `w` values of `out`, each cell read as two pixels of its middle row.
+fn decimate_cells<const C: usize>(
+    data: &[u8],
+    stride: usize,
+    scale: usize,
+    w: usize,
+    out: &mut [u8],
+) {
+    let (o1, o2, mid) = ((scale / 4) * C, ((3 * scale) / 4) * C, scale / 2);
+    let luma = |p: &[u8]| -> u32 {
+        if C == 1 {
+            256 * p[0] as u32
+        } else {
+            77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
+        }
+    };
+    for (j, o) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        let start = (j * scale + mid) * stride;
+        let row = &data[start..start + w * scale * C];
+        for (cell, v) in row.chunks_exact(scale * C).zip(o.iter_mut()) {
+            let sum = luma(&cell[o1..o1 + C]) + luma(&cell[o2..o2 + C]);
+            *v = ((sum + 256) >> 9) as u8;
         }
     }
 }
@@ -395,6 +419,50 @@ mod tests {
         assert_eq!(g.at(5, 5), 200);
         assert_eq!(g.at(12, 12), 0);
         assert_eq!(g.at(10, 10), 0);
+    }
+
+    /// [`decimate_gray`] as first written, pixel by pixel (the reference).
+    fn naive_decimate(frame: &Frame<'_>, scale: usize) -> Vec<u8> {
+        let c = frame.format().channels();
+        let (w, h) = (
+            frame.width() as usize / scale,
+            frame.height() as usize / scale,
+        );
+        let stride = frame.width() as usize * c;
+        let luma = |p: &[u8]| -> u32 {
+            if c == 1 {
+                256 * p[0] as u32
+            } else {
+                77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
+            }
+        };
+        let (o1, o2, mid) = (scale / 4, (3 * scale) / 4, scale / 2);
+        let mut out = Vec::new();
+        for j in 0..h {
+            let row = &frame.data()[(j * scale + mid) * stride..];
+            for i in 0..w {
+                let (x1, x2) = ((i * scale + o1) * c, (i * scale + o2) * c);
+                out.push(((luma(&row[x1..x1 + c]) + luma(&row[x2..x2 + c]) + 256) >> 9) as u8);
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn decimation_matches_the_pixel_by_pixel_reference(
+            w in 1u32..40, h in 1u32..24, scale in 2usize..7, fmt in 0usize..3, seed in any::<u64>()
+        ) {
+            let format = [PixelFormat::Gray8, PixelFormat::Rgb8, PixelFormat::Rgba8][fmt];
+            let n = (w * h) as usize * format.channels();
+            let img: Vec<u8> = (0..n as u64)
+                .map(|i| (seed.wrapping_add(i).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 56) as u8)
+                .collect();
+            let f = Frame::new(w, h, format, &img).unwrap();
+            let mut g = Grid::default();
+            decimate_gray(&f, scale, &mut g);
+            prop_assert_eq!(g.data, naive_decimate(&f, scale));
+        }
     }
 
     #[test]
