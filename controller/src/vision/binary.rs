@@ -41,38 +41,19 @@ pub fn decimate_gray(frame: &Frame<'_>, scale: usize, out: &mut Grid) {
     out.height = h;
     out.scale = scale;
     out.data.clear();
-    out.data.reserve(w * h);
-    let c = frame.format().channels();
-    let stride = frame.width() as usize * c;
-    let data = frame.data();
-    let luma = |p: &[u8]| -> u32 {
-        if c == 1 {
-            256 * p[0] as u32
-        } else {
-            77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
-        }
-    };
-    if scale == 1 {
-        for y in 0..h {
-            let row = &data[y * stride..(y + 1) * stride];
-            out.data.extend(
-                row.chunks_exact(c)
-                    .take(w)
-                    .map(|p| ((luma(p) + 128) >> 8) as u8),
-            );
-        }
-        return;
-    }
     out.data.resize(w * h, 0);
-    match c {
+    let stride = frame.width() as usize * frame.format().channels();
+    let data = frame.data();
+    match frame.format().channels() {
         1 => decimate_cells::<1>(data, stride, scale, w, &mut out.data),
         3 => decimate_cells::<3>(data, stride, scale, w, &mut out.data),
         _ => decimate_cells::<4>(data, stride, scale, w, &mut out.data),
     }
 }
 
-/// [`decimate_gray`]'s cells for `C` channels a pixel, `scale` > 1: one output row per
-/// `w` values of `out`, each cell read as two pixels of its middle row.
+/// [`decimate_gray`]'s cells for `C` channels a pixel: one output row per `w` values of
+/// `out`, each cell read as two pixels of its middle row (at scale 1 both are the pixel
+/// itself, and (2·l + 256) >> 9 is its rounded grey (l + 128) >> 8).
 fn decimate_cells<const C: usize>(
     data: &[u8],
     stride: usize,
@@ -436,6 +417,11 @@ mod tests {
                 77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
             }
         };
+        if scale == 1 {
+            return (frame.data().chunks_exact(c))
+                .map(|p| ((luma(p) + 128) >> 8) as u8)
+                .collect();
+        }
         let (o1, o2, mid) = (scale / 4, (3 * scale) / 4, scale / 2);
         let mut out = Vec::new();
         for j in 0..h {
@@ -451,7 +437,7 @@ mod tests {
     proptest! {
         #[test]
         fn decimation_matches_the_pixel_by_pixel_reference(
-            w in 1u32..40, h in 1u32..24, scale in 2usize..7, fmt in 0usize..3, seed in any::<u64>()
+            w in 1u32..40, h in 1u32..24, scale in 1usize..7, fmt in 0usize..3, seed in any::<u64>()
         ) {
             let format = [PixelFormat::Gray8, PixelFormat::Rgb8, PixelFormat::Rgba8][fmt];
             let n = (w * h) as usize * format.channels();
