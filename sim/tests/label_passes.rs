@@ -81,6 +81,27 @@ fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
             );
             let r = part.region.expect("a region");
             cropped_area.push(r.area() as f64 / f64::from(1280 * 1024));
+            // Read back cropped, as `generate` reads them without a lens distortion: the
+            // whole passes' pixels in the region, and every tire pixel's id.
+            let cropped = sim::dataset::frame_label_passes_cropped(s, &opts, k).expect("crop");
+            assert_eq!(cropped.is_some(), name != "distorted", "{name} frame {k}");
+            if let Some(([visible, unoccluded], at)) = cropped {
+                assert_eq!(at, r, "{name} frame {k}: the crop's rectangle");
+                for (crop, pass) in [(&visible, &whole.visible), (&unoccluded, &whole.unoccluded)] {
+                    let inside =
+                        image::imageops::crop_imm(pass, r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0)
+                            .to_image();
+                    assert!(
+                        crop == &inside,
+                        "{name} frame {k}: the crop differs in {r:?}"
+                    );
+                    assert_eq!(
+                        sim::dataset::tire_ids_cropped(crop, at, 1280, 1024),
+                        sim::dataset::tire_ids(pass),
+                        "{name} frame {k}: tire ids of the crop"
+                    );
+                }
+            }
         }
     }
     // The region is a part of the frame, not all of it.

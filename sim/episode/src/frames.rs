@@ -262,6 +262,27 @@ impl FrameSource {
         ])
     }
 
+    /// [`Self::label_passes_in`]'s two images cropped to `region` clipped to the image
+    /// (`None`: all of it), with that rectangle: exactly their pixels inside it. For a
+    /// camera without lens distortion, through which the pinhole image is the label
+    /// pass; `None` for one with a distortion (use [`Self::label_passes_in`]).
+    pub fn label_passes_cropped(
+        &mut self,
+        testbed: &Testbed,
+        view: &View,
+        region: Option<controller::vision::PixelRect>,
+    ) -> Result<Option<([RgbaImage; 2], controller::vision::PixelRect)>, RenderError> {
+        if !self.camera.distortion.is_none() {
+            return Ok(None);
+        }
+        let (tires, others) = self
+            .renderer
+            .testbed_id_draw_lists(testbed, view, &self.props)?;
+        self.renderer
+            .render_label_pair_cropped(&view.intrinsics, &tires, &others, region)
+            .map(Some)
+    }
+
     /// The solids the label pass with occluders draws (see
     /// [`Renderer::testbed_solids`]), for exact CPU depth.
     pub fn solids(

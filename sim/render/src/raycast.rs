@@ -206,9 +206,39 @@ impl<'a> Culled<'a> {
 
     /// [`nearest`] among the solids for the ray along `dir` (z = 1).
     pub fn nearest(&self, dir: DVec3) -> Option<(f64, Option<usize>)> {
+        self.nearest_among(0..self.solids.len(), dir)
+    }
+
+    /// Into `out`, in order, the solids whose box holds the rays (x, y, 1) of this `y`
+    /// (any x): [`Self::nearest_of`] them is [`Self::nearest`] for such a ray, as a ray
+    /// outside a solid's box does not meet it.
+    pub fn row(&self, y: f64, out: &mut Vec<usize>) {
+        out.clear();
+        out.extend(
+            self.boxes
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| y >= b[2] && y <= b[3])
+                .map(|(k, _)| k),
+        );
+    }
+
+    /// [`Self::nearest`] among the solids `candidates` (indices, in order) alone.
+    #[inline]
+    pub fn nearest_of(&self, candidates: &[usize], dir: DVec3) -> Option<(f64, Option<usize>)> {
+        self.nearest_among(candidates.iter().copied(), dir)
+    }
+
+    #[inline]
+    fn nearest_among(
+        &self,
+        candidates: impl Iterator<Item = usize>,
+        dir: DVec3,
+    ) -> Option<(f64, Option<usize>)> {
         let (x, y) = (dir.x / dir.z, dir.y / dir.z);
         let mut best: Option<(f64, Option<usize>)> = None;
-        for (s, b) in self.solids.iter().zip(&self.boxes) {
+        for k in candidates {
+            let (s, b) = (&self.solids[k], &self.boxes[k]);
             if !(x >= b[0] && x <= b[1] && y >= b[2] && y <= b[3]) {
                 continue;
             }
@@ -456,16 +486,28 @@ mod tests {
                             nearest(&solids, dir),
                             "grazing ray {dir}"
                         );
+                        // Among the solids of the ray's row alone, likewise.
+                        let mut row = Vec::new();
+                        culled.row(dir.y, &mut row);
+                        assert_eq!(
+                            culled.nearest_of(&row, dir),
+                            nearest(&solids, dir),
+                            "grazing ray {dir} among its row's solids"
+                        );
                     }
                 }
             }
         }
         let mut hits = 0;
-        for i in -60..=60 {
-            for j in -50..=50 {
+        let mut row = Vec::new();
+        for j in -50..=50 {
+            culled.row(f64::from(j) * 0.019, &mut row);
+            assert!(row.len() < solids.len(), "a row leaves solids out");
+            for i in -60..=60 {
                 let dir = DVec3::new(f64::from(i) * 0.021, f64::from(j) * 0.019, 1.0);
                 let all = nearest(&solids, dir);
                 assert_eq!(culled.nearest(dir), all, "ray {dir}");
+                assert_eq!(culled.nearest_of(&row, dir), all, "ray {dir} of its row");
                 hits += usize::from(all.is_some());
             }
         }

@@ -100,6 +100,19 @@ impl Readback {
         img
     }
 
+    /// The image of rectangle `r` alone from a buffer holding its rows (`padded_row`
+    /// bytes apart).
+    fn crop_of(mapped: &[u8], r: PixelRect, padded_row: u32) -> Result<RgbaImage, RenderError> {
+        let (rw, rh) = (r.x1 - r.x0, r.y1 - r.y0);
+        let row = (rw * BYTES_PER_TEXEL) as usize;
+        let mut pixels = Vec::with_capacity(row * rh as usize);
+        for src in mapped.chunks_exact(padded_row as usize).take(rh as usize) {
+            pixels.extend_from_slice(&src[..row]);
+        }
+        RgbaImage::from_raw(rw, rh, pixels)
+            .ok_or_else(|| RenderError::Map("the buffer is smaller than the region".into()))
+    }
+
     /// The mapped copy of rectangle `r` (`padded_row` bytes a row) as an image of this
     /// size, `fill` outside it.
     fn image_of(
@@ -146,11 +159,49 @@ impl Readback {
 pub fn read_all_in<const N: usize>(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
+    encoder: wgpu::CommandEncoder,
+    targets: [(&Readback, &wgpu::Texture); N],
+    region: Option<PixelRect>,
+    fill: [u8; 4],
+    timeout: Duration,
+) -> Result<[RgbaImage; N], RenderError> {
+    read_all_as(
+        device, queue, encoder, targets, region, fill, timeout, false,
+    )
+}
+
+/// As [`read_all_in`], each image only `region` clipped to the target (`None`: all of
+/// it), as large as that rectangle, which comes with them: the pixels [`read_all_in`] gives
+/// inside it, none of the fill outside it.
+pub fn read_all_cropped<const N: usize>(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    encoder: wgpu::CommandEncoder,
+    targets: [(&Readback, &wgpu::Texture); N],
+    region: Option<PixelRect>,
+    timeout: Duration,
+) -> Result<([RgbaImage; N], PixelRect), RenderError> {
+    let Some((first, _)) = targets.first() else {
+        return Err(RenderError::Map("no target to read back".into()));
+    };
+    let r = PixelRect::within(region, first.width, first.height);
+    let images = read_all_as(
+        device, queue, encoder, targets, region, [0; 4], timeout, true,
+    )?;
+    Ok((images, r))
+}
+
+/// [`read_all_in`] (`crop` false) or [`read_all_cropped`]'s images (`crop` true).
+#[allow(clippy::too_many_arguments)]
+fn read_all_as<const N: usize>(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
     mut encoder: wgpu::CommandEncoder,
     targets: [(&Readback, &wgpu::Texture); N],
     region: Option<PixelRect>,
     fill: [u8; 4],
     timeout: Duration,
+    crop: bool,
 ) -> Result<[RgbaImage; N], RenderError> {
     let first = targets[0].0;
     if targets
@@ -170,7 +221,13 @@ pub fn read_all_in<const N: usize>(
                 timeout: Some(timeout),
             })
             .map_err(|e| RenderError::Poll(e.to_string()))?;
-        return Ok(targets.map(|(rb, _)| rb.fill_image(fill)));
+        return Ok(targets.map(|(rb, _)| {
+            if crop {
+                RgbaImage::new(rw, rh)
+            } else {
+                rb.fill_image(fill)
+            }
+        }));
     }
     let padded_row = padded_bytes_per_row(rw);
     for (rb, texture) in &targets {
@@ -248,6 +305,7 @@ pub fn read_all_in<const N: usize>(
     let mut failed = None;
     for (rb, _) in &targets {
         let img = match rb.buffer.slice(..bytes).get_mapped_range() {
+            Ok(m) if crop => Readback::crop_of(&m, r, padded_row),
             Ok(m) => rb.image_of(&m, r, padded_row, fill),
             Err(e) => Err(RenderError::Map(e.to_string())),
         };

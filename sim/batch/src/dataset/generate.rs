@@ -24,7 +24,7 @@ use super::readme::dataset_readme;
 use super::{
     DatasetError, DatasetManifest, DatasetOptions, DatasetSummary, FolderError, LABEL_LINES,
     MANIFEST, MAX_DISTRACTORS, MAX_FRAMES, RENDER_VERSION, depth_image, encode_png,
-    frame_labels_json, label_frame, tire_ids_in, write_atomic, write_err,
+    frame_labels_json, label_frame, tire_ids_cropped, write_atomic, write_err,
 };
 use crate::frames::{FrameSource, ViewKind};
 use crate::render::View;
@@ -82,13 +82,39 @@ pub fn frame_label_passes(
     })
 }
 
+/// Frame `k`'s two label passes as [`generate`] reads them for a camera without lens
+/// distortion: cropped to the tires' region ([`tire_region`]), with that rectangle
+/// ([`FrameSource::label_passes_cropped`]); `None` for a camera with a distortion.
+pub fn frame_label_passes_cropped(
+    scene: &Scene,
+    opts: &DatasetOptions,
+    k: u32,
+) -> Result<Option<([RgbaImage; 2], PixelRect)>, DatasetError> {
+    let mut source = FrameSource::new(scene, ViewKind::Camera)?;
+    let view = View::camera(&scene.camera);
+    let d = draw_frame(scene, opts, k);
+    source.set_props(d.props.clone());
+    let tb = scene.testbed_posed(
+        Some(&d.gear),
+        d.chaser_o3
+            .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
+    )?;
+    let solids = source.solids(&tb, &view)?;
+    let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
+    Ok(source.label_passes_cropped(&tb, &view, region)?)
+}
+
 /// What the render thread hands a frame's worker: the rendered frame, its two label
 /// passes and solids, and what was drawn. The worker labels, encodes and writes it.
 struct RenderedFrame {
     k: u32,
     rgb: RgbaImage,
+    /// The label passes inside `pass_rect` alone (see
+    /// [`FrameSource::label_passes_cropped`]; the whole passes through a lens
+    /// distortion).
     visible_pass: RgbaImage,
     unoccluded_pass: RgbaImage,
+    pass_rect: PixelRect,
     solids: Vec<Solid>,
     /// A rectangle of the label passes holding every tire pixel (`None`: anywhere).
     region: Option<PixelRect>,
@@ -174,8 +200,9 @@ fn label_rendered(
     split: &str,
     f: RenderedFrame,
 ) -> Result<(FrameImages, String), serde_json::Error> {
-    let visible = tire_ids_in(&f.visible_pass, f.region);
-    let unoccluded = tire_ids_in(&f.unoccluded_pass, f.region);
+    let (w, h) = (scene.camera.width_px, scene.camera.height_px);
+    let visible = tire_ids_cropped(&f.visible_pass, f.pass_rect, w, h);
+    let unoccluded = tire_ids_cropped(&f.unoccluded_pass, f.pass_rect, w, h);
     let l = label_frame(
         &scene.camera,
         &scene.gear,
@@ -492,8 +519,16 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                         let rgb = source.frame(&tb, d.noise_seed)?;
                         let solids = source.solids(&tb, &view)?;
                         let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
-                        let [visible_pass, unoccluded_pass] =
-                            source.label_passes_in(&tb, &view, region)?;
+                        // Cropped to the region without a lens distortion; through one,
+                        // whole (its tire pixels move out of the pinhole region).
+                        let ([visible_pass, unoccluded_pass], pass_rect) =
+                            match source.label_passes_cropped(&tb, &view, region)? {
+                                Some(cropped) => cropped,
+                                None => (
+                                    source.label_passes_in(&tb, &view, region)?,
+                                    PixelRect::within(None, cam_w, cam_h),
+                                ),
+                            };
                         // The region is the pinhole image's: through a lens distortion the
                         // label passes' tire pixels move, so the labels read them all.
                         let region = region.filter(|_| scene.camera.distortion.is_none());
@@ -506,6 +541,7 @@ pub fn generate(scene: &Scene, opts: &DatasetOptions) -> Result<DatasetSummary, 
                             rgb,
                             visible_pass,
                             unoccluded_pass,
+                            pass_rect,
                             solids,
                             region,
                             gear: tb.gear_pose(),

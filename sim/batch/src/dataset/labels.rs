@@ -75,54 +75,103 @@ pub fn tire_ids(img: &RgbaImage) -> Vec<Option<u8>> {
 /// [`tire_ids`], reading only `region`'s pixels (`None`: all): every pixel outside it is
 /// `None`. Exactly [`tire_ids`] when the region holds every tire pixel of `img`.
 pub fn tire_ids_in(img: &RgbaImage, region: Option<PixelRect>) -> Vec<Option<u8>> {
-    // `tire_id_of` of each red level with green and blue 0, looked up.
-    let by_red: [Option<u8>; 256] =
-        std::array::from_fn(|r| tire_id_of(&image::Rgba([r as u8, 0, 0, 255])).map(|k| k as u8));
-    let id = |p: &[u8]| {
-        if p[1] | p[2] == 0 {
-            by_red[usize::from(p[0])]
-        } else {
-            None
-        }
-    };
     let (w, h) = img.dimensions();
     let r = PixelRect::within(region, w, h);
     if r.x0 == 0 && r.y0 == 0 && r.x1 == w && r.y1 == h {
-        return img.as_raw().chunks_exact(4).map(id).collect();
+        let by_red = ids_by_red();
+        return img
+            .as_raw()
+            .chunks_exact(4)
+            .map(|p| id_of(&by_red, p))
+            .collect();
     }
-    let (w, raw) = (w as usize, img.as_raw());
+    ids_into_image(
+        img.as_raw(),
+        r.y0 as usize * w as usize + r.x0 as usize,
+        w as usize,
+        r,
+        w,
+        h,
+    )
+}
+
+/// [`tire_ids`] of a label pass of which only the rectangle `at` is given, `crop` (the
+/// pass's pixels there, `at`'s size; from
+/// [`crate::frames::FrameSource::label_passes_cropped`]), in a `w × h` image: `None`
+/// outside `at`. Exactly [`tire_ids_in`] of the whole pass in region `at`.
+pub fn tire_ids_cropped(crop: &RgbaImage, at: PixelRect, w: u32, h: u32) -> Vec<Option<u8>> {
+    let r = PixelRect::within(Some(at), w, h);
+    if crop.dimensions() != (at.x1 - at.x0, at.y1 - at.y0) || r != at {
+        // Not a crop of rectangle `at` inside the image: nothing is read.
+        return vec![None; w as usize * h as usize];
+    }
+    ids_into_image(crop.as_raw(), 0, (at.x1 - at.x0) as usize, at, w, h)
+}
+
+/// `tire_id_of` of each red level with green and blue 0, looked up.
+fn ids_by_red() -> [Option<u8>; 256] {
+    std::array::from_fn(|r| tire_id_of(&image::Rgba([r as u8, 0, 0, 255])).map(|k| k as u8))
+}
+
+/// The tire id of RGBA pixel `p` from the red levels' table.
+#[inline(always)]
+fn id_of(by_red: &[Option<u8>; 256], p: &[u8]) -> Option<u8> {
+    if p[1] | p[2] == 0 {
+        by_red[usize::from(p[0])]
+    } else {
+        None
+    }
+}
+
+/// The ids of a `w × h` image whose rectangle `r` (inside it) holds the RGBA pixels of
+/// `raw` from pixel `first` on, rows `stride` pixels apart; `None` elsewhere.
+fn ids_into_image(
+    raw: &[u8],
+    first: usize,
+    stride: usize,
+    r: PixelRect,
+    w: u32,
+    h: u32,
+) -> Vec<Option<u8>> {
+    let by_red = ids_by_red();
+    let (w, x0) = (w as usize, r.x0 as usize);
+    let n = (r.x1 - r.x0) as usize;
     let mut out = vec![None; w * h as usize];
-    for y in r.y0 as usize..r.y1 as usize {
-        let (a, b) = (y * w + r.x0 as usize, y * w + r.x1 as usize);
-        for (o, p) in out[a..b].iter_mut().zip(raw[4 * a..4 * b].chunks_exact(4)) {
-            *o = id(p);
+    for (k, y) in (r.y0 as usize..r.y1 as usize).enumerate() {
+        let src = first + k * stride;
+        let (a, b) = (y * w + x0, y * w + x0 + n);
+        for (o, p) in out[a..b]
+            .iter_mut()
+            .zip(raw[4 * src..4 * (src + n)].chunks_exact(4))
+        {
+            *o = id_of(&by_red, p);
         }
     }
     out
 }
 
-/// The pixels (x, y, row-major index) of `region` (clipped to `w × h`; `None`: all),
-/// row by row.
-fn region_pixels(
-    region: Option<PixelRect>,
-    w: u32,
-    h: u32,
-) -> impl Iterator<Item = (usize, usize, usize)> {
-    let r = PixelRect::within(region, w, h);
-    let w = w as usize;
-    (r.y0 as usize..r.y1 as usize)
-        .flat_map(move |y| (r.x0 as usize..r.x1 as usize).map(move |x| (x, y, y * w + x)))
-}
-
 /// Counts and extent of tire pixels in a label pass's ids, all of them inside `region`.
 fn count_tires(ids: &[Option<u8>], w: u32, region: Option<PixelRect>) -> ([u64; 4], Extent) {
     let h = (ids.len() / w.max(1) as usize) as u32;
+    let r = PixelRect::within(region, w, h);
+    let (w, x0) = (w as usize, r.x0 as usize);
     let mut n = [0u64; 4];
     let mut e = None;
-    for (x, y, i) in region_pixels(region, w, h) {
-        if let Some(k) = ids[i] {
-            n[usize::from(k)] += 1;
-            e = extend(e, x as i64, y as i64);
+    for y in r.y0 as usize..r.y1 as usize {
+        let row = &ids[y * w + x0..y * w + r.x1 as usize];
+        // The row's first and last tire pixels bound its part of the extent.
+        let (mut first, mut last) = (None, 0);
+        for (dx, id) in row.iter().enumerate() {
+            if let Some(k) = *id {
+                n[usize::from(k)] += 1;
+                first.get_or_insert(dx);
+                last = dx;
+            }
+        }
+        if let Some(first) = first {
+            let y = y as i64;
+            e = extend(e, (x0 + first) as i64, y);
+            e = extend(e, (x0 + last) as i64, y);
         }
     }
     (n, e)
@@ -319,40 +368,71 @@ pub fn depth_image(
     let (tires, solids) = (Culled::new(&tires), Culled::new(solids));
     let mut out = vec![0u16; unoccluded_ids.len()];
     let h = (unoccluded_ids.len() / w.max(1)) as u32;
-    for (x, y, i) in region_pixels(region, w as u32, h) {
-        let (all, vis) = (unoccluded_ids[i], visible_ids[i]);
-        if all.is_none() {
-            continue;
-        }
-        let list = if vis.is_some() { &tires } else { &solids };
-        let (x, y) = (x as f64, y as f64);
-        // The ray through the pixel's centre. The (distorted) label pixel shows the ideal
-        // pinhole pixel that contains that ray's point, which MSAA counted covered when
-        // all its samples are: where the ray itself just misses (an edge through the
-        // pixel's corner), the ray through that ideal pixel's centre, inside the convex
-        // tire all its samples lie in.
-        let Some(ray) = pixel_ray(camera, x + 0.5, y + 0.5) else {
-            continue;
-        };
-        let z = list
-            .nearest(ray)
-            .or_else(|| {
-                let (u, v) = (
-                    (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
-                    (camera.fy_px * ray.y + camera.cy_px).floor() + 0.5,
-                );
-                let pinhole = DVec3::new(
-                    (u - camera.cx_px) / camera.fx_px,
-                    (v - camera.cy_px) / camera.fy_px,
-                    1.0,
-                );
-                list.nearest(pinhole)
-            })
-            .map(|(z, _)| z);
-        if let Some(z) = z {
-            let q = (z / DEPTH_SCALE).round();
-            if q >= 1.0 && q <= f64::from(u16::MAX) {
-                out[i] = q as u16;
+    let r = PixelRect::within(region, w as u32, h);
+    // Without a lens distortion a ray's direction is (x_c, y_r, 1) from its column and
+    // its row, each computed once as `pixel_ray` does, and a row's rays can meet only the
+    // solids whose boxes hold y_r: those of `Culled::row`, taken once per row.
+    let pinhole = camera.distortion.is_none();
+    let columns: Vec<f64> = (r.x0..r.x1)
+        .map(|x| (f64::from(x) + 0.5 - camera.cx_px) / camera.fx_px)
+        .collect();
+    let (mut row_tires, mut row_solids) = (Vec::new(), Vec::new());
+    for y in r.y0 as usize..r.y1 as usize {
+        let ray_y = (y as f64 + 0.5 - camera.cy_px) / camera.fy_px;
+        let mut rows_taken = false;
+        for x in r.x0 as usize..r.x1 as usize {
+            let i = y * w + x;
+            let (all, vis) = (unoccluded_ids[i], visible_ids[i]);
+            if all.is_none() {
+                continue;
+            }
+            let list = if vis.is_some() { &tires } else { &solids };
+            // The ray through the pixel's centre. The (distorted) label pixel shows the
+            // ideal pinhole pixel that contains that ray's point, which MSAA counted
+            // covered when all its samples are: where the ray itself just misses (an edge
+            // through the pixel's corner), the ray through that ideal pixel's centre,
+            // inside the convex tire all its samples lie in.
+            let (ray, hit) = if pinhole {
+                if !rows_taken {
+                    tires.row(ray_y, &mut row_tires);
+                    solids.row(ray_y, &mut row_solids);
+                    rows_taken = true;
+                }
+                let ray = DVec3::new(columns[x - r.x0 as usize], ray_y, 1.0);
+                if !ray.is_finite() {
+                    continue;
+                }
+                let row = if vis.is_some() {
+                    &row_tires
+                } else {
+                    &row_solids
+                };
+                (ray, list.nearest_of(row, ray))
+            } else {
+                let Some(ray) = pixel_ray(camera, x as f64 + 0.5, y as f64 + 0.5) else {
+                    continue;
+                };
+                (ray, list.nearest(ray))
+            };
+            let z = hit
+                .or_else(|| {
+                    let (u, v) = (
+                        (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
+                        (camera.fy_px * ray.y + camera.cy_px).floor() + 0.5,
+                    );
+                    let pinhole = DVec3::new(
+                        (u - camera.cx_px) / camera.fx_px,
+                        (v - camera.cy_px) / camera.fy_px,
+                        1.0,
+                    );
+                    list.nearest(pinhole)
+                })
+                .map(|(z, _)| z);
+            if let Some(z) = z {
+                let q = (z / DEPTH_SCALE).round();
+                if q >= 1.0 && q <= f64::from(u16::MAX) {
+                    out[i] = q as u16;
+                }
             }
         }
     }

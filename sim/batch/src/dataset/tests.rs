@@ -3,7 +3,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::coco::coco_rle_every_pixel;
-use super::{coco_rle, coco_rle_within, tire_ids, tire_ids_in};
+use super::{coco_rle, coco_rle_within, tire_ids, tire_ids_cropped, tire_ids_in};
 use crate::render::testbed::tire_id_of;
 use controller::vision::PixelRect;
 
@@ -110,6 +110,12 @@ fn tire_ids_in_a_region_holding_the_tires_are_the_whole_image_ids() {
             y1: rng.random_range(r.y0 + 1..=h),
             ..r
         };
+        // Every fifth a region of whole rows (a crop as wide as the image).
+        let r = if rng.random_range(0..5) == 0 {
+            PixelRect { x0: 0, x1: w, ..r }
+        } else {
+            r
+        };
         let mut img = RgbaImage::from_pixel(w, h, image::Rgba([0, 0, 0, 255]));
         let mut outside = img.clone();
         for (x, y, p) in img.enumerate_pixels_mut() {
@@ -121,6 +127,9 @@ fn tire_ids_in_a_region_holding_the_tires_are_the_whole_image_ids() {
             }
         }
         assert_eq!(tire_ids_in(&img, Some(r)), tire_ids(&img));
+        // Given the region's pixels alone (a crop, as the label passes are read back).
+        let crop = image::imageops::crop_imm(&img, r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
+        assert_eq!(tire_ids_cropped(&crop.to_image(), r, w, h), tire_ids(&img));
         assert!(tire_ids(&img).iter().any(Option::is_some));
         // Tires outside the region are not read.
         assert!(tire_ids_in(&outside, Some(r)).iter().all(Option::is_none));

@@ -56,6 +56,33 @@ impl Renderer {
         others: &DrawList,
         region: Option<PixelRect>,
     ) -> Result<[RgbaImage; 2], RenderError> {
+        self.label_pair(camera, tires, others, region, false)
+            .map(|(images, _)| images)
+    }
+
+    /// As [`Self::render_label_pair`], each image only `region` clipped to the target
+    /// (`None`: all of it), as large as that rectangle, which comes with them (see
+    /// [`crate::readback::read_all_cropped`]): no pixel outside it is made.
+    pub fn render_label_pair_cropped(
+        &mut self,
+        camera: &Camera,
+        tires: &DrawList,
+        others: &DrawList,
+        region: Option<PixelRect>,
+    ) -> Result<([RgbaImage; 2], PixelRect), RenderError> {
+        self.label_pair(camera, tires, others, region, true)
+    }
+
+    /// The label pair, whole images (`crop` false, with the rectangle of the whole
+    /// target) or cropped to the region.
+    fn label_pair(
+        &mut self,
+        camera: &Camera,
+        tires: &DrawList,
+        others: &DrawList,
+        region: Option<PixelRect>,
+        crop: bool,
+    ) -> Result<([RgbaImage; 2], PixelRect), RenderError> {
         let mut all = tires.clone();
         all.instances.extend_from_slice(&others.instances);
         if all
@@ -123,17 +150,29 @@ impl Renderer {
                 }
             });
         }
-        crate::readback::read_all_in(
+        let targets = [
+            (&self.readback, &self.color),
+            (&second.readback, &second.texture),
+        ];
+        if crop {
+            return crate::readback::read_all_cropped(
+                &self.device,
+                &self.queue,
+                encoder,
+                targets,
+                region,
+                READBACK_TIMEOUT,
+            );
+        }
+        let images = crate::readback::read_all_in(
             &self.device,
             &self.queue,
             encoder,
-            [
-                (&self.readback, &self.color),
-                (&second.readback, &second.texture),
-            ],
+            targets,
             region,
             background_bytes(all.background),
             READBACK_TIMEOUT,
-        )
+        )?;
+        Ok((images, PixelRect::within(None, self.width, self.height)))
     }
 }
