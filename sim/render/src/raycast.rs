@@ -99,6 +99,56 @@ impl Solid {
         self.hit_exact(dir)
     }
 
+    /// [`Self::hit`] of the ray along (x, y, 1) for a cylinder, as a value (+∞: no hit)
+    /// computed without a branch, so that a loop of it over many rays vectorises: the
+    /// same IEEE operations on the same values as [`Self::may_hit`] and
+    /// [`Self::hit_exact`] (every outcome they return early on is computed and selected
+    /// instead), hence the same depth bit for bit.
+    #[inline(always)]
+    fn cylinder_hit_z1(&self, x: f64, y: f64) -> f64 {
+        let dir = DVec3::new(x, y, 1.0);
+        // `may_hit`.
+        let c = self.centre;
+        let along = c.dot(dir);
+        let dd = dir.length_squared();
+        let behind = along < 0.0 && c.length_squared() > self.radius_sq;
+        let near = c.length_squared() - along * along / dd <= self.radius_sq;
+        // `hit_exact`: the slab in y, then the side.
+        let d = self.inv * dir;
+        let o = self.origin;
+        let flat_y = d.y.abs() < 1e-300;
+        let (sa, sb) = ((-0.5 - o.y) / d.y, (0.5 - o.y) / d.y);
+        let slab = !flat_y || o.y.abs() <= 0.5;
+        let lo = if flat_y {
+            f64::NEG_INFINITY
+        } else {
+            f64::NEG_INFINITY.max(sa.min(sb))
+        };
+        let hi = if flat_y {
+            f64::INFINITY
+        } else {
+            f64::INFINITY.min(sa.max(sb))
+        };
+        let a = d.x * d.x + d.z * d.z;
+        let b = o.x * d.x + o.z * d.z;
+        let cc = o.x * o.x + o.z * o.z - 1.0;
+        let axial = a < 1e-300;
+        let disc = b * b - a * cc;
+        let q = disc.sqrt();
+        let side = if axial {
+            cc <= 0.0 || cc.is_nan()
+        } else {
+            disc >= 0.0 || disc.is_nan()
+        };
+        let (lo, hi) = if axial {
+            (lo, hi)
+        } else {
+            (lo.max((-b - q) / a), hi.min((-b + q) / a))
+        };
+        let hit = !behind && near && slab && side && lo <= hi && lo > 0.0 && lo.is_finite();
+        if hit { lo } else { f64::INFINITY }
+    }
+
     /// [`Self::hit`] without the bounding-sphere test.
     fn hit_exact(&self, dir: DVec3) -> Option<f64> {
         let d = self.inv * dir;
@@ -221,6 +271,40 @@ impl<'a> Culled<'a> {
                 .filter(|(_, b)| y >= b[2] && y <= b[3])
                 .map(|(k, _)| k),
         );
+    }
+
+    /// Into `zs`, for each x of `xs`, the depth of [`Self::nearest_of`] `candidates` for
+    /// the ray (x, y, 1), bit for bit (+∞ where it is `None`): the rays of one image row
+    /// of a pinhole camera, cast together (over the cylinders in loops that vectorise).
+    pub fn nearest_z_of_row(&self, candidates: &[usize], y: f64, xs: &[f64], zs: &mut [f64]) {
+        let zs = &mut zs[..xs.len()];
+        zs.fill(f64::INFINITY);
+        for &k in candidates {
+            let (s, b) = (&self.solids[k], self.boxes[k]);
+            if !(y >= b[2] && y <= b[3]) {
+                continue;
+            }
+            match s.shape {
+                SolidShape::Cylinder => {
+                    for (z, &x) in zs.iter_mut().zip(xs) {
+                        let h = s.cylinder_hit_z1(x, y);
+                        let inside = x >= b[0] && x <= b[1];
+                        *z = if inside && h < *z { h } else { *z };
+                    }
+                }
+                SolidShape::Cube => {
+                    for (z, &x) in zs.iter_mut().zip(xs) {
+                        if x >= b[0]
+                            && x <= b[1]
+                            && let Some(h) = s.hit(DVec3::new(x, y, 1.0))
+                            && h < *z
+                        {
+                            *z = h;
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// [`Self::nearest`] among the solids `candidates` (indices, in order) alone.
@@ -486,6 +570,19 @@ mod tests {
                             nearest(&solids, dir),
                             "grazing ray {dir}"
                         );
+                        // The branch-free cylinder hit, bit for bit.
+                        if s.shape == SolidShape::Cylinder {
+                            for t in &solids {
+                                let one = t.hit(dir).unwrap_or(f64::INFINITY);
+                                if t.shape == SolidShape::Cylinder {
+                                    assert_eq!(
+                                        t.cylinder_hit_z1(dir.x, dir.y).to_bits(),
+                                        one.to_bits(),
+                                        "grazing ray {dir}, branch-free"
+                                    );
+                                }
+                            }
+                        }
                         // Among the solids of the ray's row alone, likewise.
                         let mut row = Vec::new();
                         culled.row(dir.y, &mut row);
@@ -500,11 +597,24 @@ mod tests {
         }
         let mut hits = 0;
         let mut row = Vec::new();
+        let xs: Vec<f64> = (-60..=60).map(|i| f64::from(i) * 0.021).collect();
+        let mut zs = vec![0.0; xs.len()];
         for j in -50..=50 {
-            culled.row(f64::from(j) * 0.019, &mut row);
+            let y = f64::from(j) * 0.019;
+            culled.row(y, &mut row);
             assert!(row.len() < solids.len(), "a row leaves solids out");
+            // The row's rays cast together: the same depths, bit for bit.
+            culled.nearest_z_of_row(&row, y, &xs, &mut zs);
+            for (&x, &z) in xs.iter().zip(&zs) {
+                let one = nearest(&solids, DVec3::new(x, y, 1.0)).map(|(z, _)| z);
+                assert_eq!(
+                    z.to_bits(),
+                    one.unwrap_or(f64::INFINITY).to_bits(),
+                    "ray ({x}, {y}, 1) cast with its row"
+                );
+            }
             for i in -60..=60 {
-                let dir = DVec3::new(f64::from(i) * 0.021, f64::from(j) * 0.019, 1.0);
+                let dir = DVec3::new(f64::from(i) * 0.021, y, 1.0);
                 let all = nearest(&solids, dir);
                 assert_eq!(culled.nearest(dir), all, "ray {dir}");
                 assert_eq!(culled.nearest_of(&row, dir), all, "ray {dir} of its row");
@@ -559,5 +669,26 @@ mod tests {
         .expect("solid");
         let (z, tire) = nearest(&[c, cube], DVec3::new(0.0, 0.0, 1.0)).expect("hit");
         assert!((z - 250.0).abs() < 1e-9 && tire.is_none());
+        // The branch-free cast gives the same, bit for bit, on the rays above, along the
+        // cap's axis (no side term: a = 0), across the first cylinder's axis (its slab
+        // term 0: d_y = 0), and on misses.
+        for solid in [c, cap] {
+            for (x, y) in [
+                (0.0, 0.0),
+                (0.0, 15.0 / 474.0),
+                (0.0, 0.1),
+                (0.01, 0.0),
+                (0.05, 0.0),
+                (0.5, 0.0),
+                (-0.02, 0.03),
+            ] {
+                let one = solid.hit(DVec3::new(x, y, 1.0)).unwrap_or(f64::INFINITY);
+                assert_eq!(
+                    solid.cylinder_hit_z1(x, y).to_bits(),
+                    one.to_bits(),
+                    "ray ({x}, {y}, 1)"
+                );
+            }
+        }
     }
 }

@@ -372,68 +372,93 @@ pub fn depth_image(
     // Without a lens distortion a ray's direction is (x_c, y_r, 1) from its column and
     // its row, each computed once as `pixel_ray` does, and a row's rays can meet only the
     // solids whose boxes hold y_r: those of `Culled::row`, taken once per row.
-    let pinhole = camera.distortion.is_none();
+    // The depth of the nearest surface of `list` for `ray`, whose cast gave `hit`. The
+    // (distorted) label pixel shows the ideal pinhole pixel that contains that ray's
+    // point, which MSAA counted covered when all its samples are: where the ray itself
+    // just misses (an edge through the pixel's corner), the ray through that ideal
+    // pixel's centre, inside the convex tire all its samples lie in.
+    let depth_of = |list: &Culled, ray: DVec3, hit: Option<f64>| -> u16 {
+        let z = hit.or_else(|| {
+            let (u, v) = (
+                (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
+                (camera.fy_px * ray.y + camera.cy_px).floor() + 0.5,
+            );
+            let pinhole = DVec3::new(
+                (u - camera.cx_px) / camera.fx_px,
+                (v - camera.cy_px) / camera.fy_px,
+                1.0,
+            );
+            list.nearest(pinhole).map(|(z, _)| z)
+        });
+        let q = z.map_or(0.0, |z| (z / DEPTH_SCALE).round());
+        if q >= 1.0 && q <= f64::from(u16::MAX) {
+            q as u16
+        } else {
+            0
+        }
+    };
+    if !camera.distortion.is_none() {
+        for y in r.y0 as usize..r.y1 as usize {
+            for x in r.x0 as usize..r.x1 as usize {
+                let i = y * w + x;
+                if unoccluded_ids[i].is_none() {
+                    continue;
+                }
+                let list = if visible_ids[i].is_some() {
+                    &tires
+                } else {
+                    &solids
+                };
+                // The ray through the pixel's centre.
+                if let Some(ray) = pixel_ray(camera, x as f64 + 0.5, y as f64 + 0.5) {
+                    out[i] = depth_of(list, ray, list.nearest(ray).map(|(z, _)| z));
+                }
+            }
+        }
+        return out;
+    }
+    // Without a lens distortion the ray through a pixel's centre is (x_c, y_r, 1) from
+    // its column and its row, each computed once as `pixel_ray` does; a row's rays can
+    // meet only the solids whose boxes hold y_r (`Culled::row`, taken once per row),
+    // and its rays to seen tires are cast together (`Culled::nearest_z_of_row`).
     let columns: Vec<f64> = (r.x0..r.x1)
         .map(|x| (f64::from(x) + 0.5 - camera.cx_px) / camera.fx_px)
         .collect();
     let (mut row_tires, mut row_solids) = (Vec::new(), Vec::new());
+    let (mut xs, mut at, mut zs) = (Vec::new(), Vec::new(), Vec::new());
     for y in r.y0 as usize..r.y1 as usize {
         let ray_y = (y as f64 + 0.5 - camera.cy_px) / camera.fy_px;
-        let mut rows_taken = false;
+        if !ray_y.is_finite() {
+            continue;
+        }
+        tires.row(ray_y, &mut row_tires);
+        solids.row(ray_y, &mut row_solids);
+        xs.clear();
+        at.clear();
         for x in r.x0 as usize..r.x1 as usize {
             let i = y * w + x;
-            let (all, vis) = (unoccluded_ids[i], visible_ids[i]);
-            if all.is_none() {
+            let ray_x = columns[x - r.x0 as usize];
+            if unoccluded_ids[i].is_none() || !ray_x.is_finite() {
                 continue;
             }
-            let list = if vis.is_some() { &tires } else { &solids };
-            // The ray through the pixel's centre. The (distorted) label pixel shows the
-            // ideal pinhole pixel that contains that ray's point, which MSAA counted
-            // covered when all its samples are: where the ray itself just misses (an edge
-            // through the pixel's corner), the ray through that ideal pixel's centre,
-            // inside the convex tire all its samples lie in.
-            let (ray, hit) = if pinhole {
-                if !rows_taken {
-                    tires.row(ray_y, &mut row_tires);
-                    solids.row(ray_y, &mut row_solids);
-                    rows_taken = true;
-                }
-                let ray = DVec3::new(columns[x - r.x0 as usize], ray_y, 1.0);
-                if !ray.is_finite() {
-                    continue;
-                }
-                let row = if vis.is_some() {
-                    &row_tires
-                } else {
-                    &row_solids
-                };
-                (ray, list.nearest_of(row, ray))
-            } else {
-                let Some(ray) = pixel_ray(camera, x as f64 + 0.5, y as f64 + 0.5) else {
-                    continue;
-                };
-                (ray, list.nearest(ray))
-            };
-            let z = hit
-                .or_else(|| {
-                    let (u, v) = (
-                        (camera.fx_px * ray.x + camera.cx_px).floor() + 0.5,
-                        (camera.fy_px * ray.y + camera.cy_px).floor() + 0.5,
-                    );
-                    let pinhole = DVec3::new(
-                        (u - camera.cx_px) / camera.fx_px,
-                        (v - camera.cy_px) / camera.fy_px,
-                        1.0,
-                    );
-                    list.nearest(pinhole)
-                })
-                .map(|(z, _)| z);
-            if let Some(z) = z {
-                let q = (z / DEPTH_SCALE).round();
-                if q >= 1.0 && q <= f64::from(u16::MAX) {
-                    out[i] = q as u16;
-                }
+            if visible_ids[i].is_some() {
+                xs.push(ray_x);
+                at.push(i);
+                continue;
             }
+            // Hidden by another body: cast against every solid.
+            let ray = DVec3::new(ray_x, ray_y, 1.0);
+            let hit = solids.nearest_of(&row_solids, ray).map(|(z, _)| z);
+            out[i] = depth_of(&solids, ray, hit);
+        }
+        if xs.is_empty() {
+            continue;
+        }
+        zs.resize(xs.len(), 0.0);
+        tires.nearest_z_of_row(&row_tires, ray_y, &xs, &mut zs);
+        for ((&i, &ray_x), &z) in at.iter().zip(&xs).zip(&zs) {
+            let ray = DVec3::new(ray_x, ray_y, 1.0);
+            out[i] = depth_of(&tires, ray, z.is_finite().then_some(z));
         }
     }
     out
