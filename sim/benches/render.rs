@@ -61,7 +61,8 @@ fn render(c: &mut Criterion) {
 }
 
 /// The testbed: one camera frame of the whole testbed (every collider, the rods) through
-/// `FrameSource` (effects off), a label pass, and placing the testbed for a dataset frame.
+/// `FrameSource` (effects off), a label pass, a dataset frame's label stage, and placing
+/// the testbed for a dataset frame.
 fn testbed(c: &mut Criterion) {
     // The scene of the checkout the bench was built in, else `scenes/` of the folder it
     // runs in (a bench binary carried to another machine, `sim/benches/gpu-compare.sh`).
@@ -144,6 +145,56 @@ fn testbed(c: &mut Criterion) {
     });
     g.bench_function("solids", |b| {
         b.iter(|| black_box(source.solids(&tb, &view)).is_ok())
+    });
+    // A dataset frame's label stage on a worker (`dataset::generate`), from the label
+    // passes read back cropped to the tires' region: the tire ids of both, the labels,
+    // the depth image (ray casting), and the label line's JSON with the RLE.
+    let ([visible_pass, unoccluded_pass], at) =
+        match source.label_passes_cropped(&tb, &view, region) {
+            Ok(Some(c)) => c,
+            Ok(None) => panic!("the scene's camera has a lens distortion"),
+            Err(e) => panic!("{e}"),
+        };
+    let (w, h) = (scene.camera.width_px, scene.camera.height_px);
+    let visible = sim::dataset::tire_ids_cropped(&visible_pass, at, w, h);
+    let unoccluded = sim::dataset::tire_ids_cropped(&unoccluded_pass, at, w, h);
+    let pose = tb.gear_pose();
+    g.bench_function("dataset_tire_ids_of_both_crops", |b| {
+        b.iter(|| {
+            black_box(sim::dataset::tire_ids_cropped(&visible_pass, at, w, h));
+            black_box(sim::dataset::tire_ids_cropped(&unoccluded_pass, at, w, h))
+        })
+    });
+    g.bench_function("dataset_depth_image", |b| {
+        b.iter(|| {
+            black_box(sim::dataset::depth_image(
+                &scene.camera,
+                &solids,
+                &visible,
+                &unoccluded,
+                region,
+            ))
+        })
+    });
+    g.bench_function("dataset_label_stage", |b| {
+        b.iter(|| {
+            let visible = sim::dataset::tire_ids_cropped(&visible_pass, at, w, h);
+            let unoccluded = sim::dataset::tire_ids_cropped(&unoccluded_pass, at, w, h);
+            let l = sim::dataset::label_frame(
+                &scene.camera,
+                &scene.gear,
+                &pose,
+                &visible,
+                &unoccluded,
+                region,
+                &solids,
+                false,
+            );
+            let depth =
+                sim::dataset::depth_image(&scene.camera, &solids, &visible, &unoccluded, region);
+            let json = sim::dataset::frame_labels_json(&scene.camera, "bench", 0, &l, &visible);
+            black_box((depth, json))
+        })
     });
     let rest = scene
         .target
