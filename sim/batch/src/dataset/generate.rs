@@ -31,6 +31,7 @@ use crate::render::View;
 use crate::render::device::NEAR_MM;
 use crate::render::raycast::{Solid, tire_region};
 use crate::scene::Scene;
+use crate::world::testbed::Testbed;
 
 /// Render threads of [`generate`], each with its own device.
 const RENDER_THREADS: usize = 2;
@@ -56,16 +57,7 @@ pub fn frame_label_passes(
     k: u32,
     cropped: bool,
 ) -> Result<LabelPasses, DatasetError> {
-    let mut source = FrameSource::new(scene, ViewKind::Camera)?;
-    let view = View::camera(&scene.camera);
-    let d = draw_frame(scene, opts, k);
-    source.set_props(d.props.clone());
-    let tb = scene.testbed_posed(
-        Some(&d.gear),
-        d.chaser_o3
-            .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
-    )?;
-    let solids = source.solids(&tb, &view)?;
+    let (mut source, view, tb, solids) = placed_frame(scene, opts, k)?;
     if !cropped {
         return Ok(LabelPasses {
             visible: source.label_pass(&tb, &view, true)?,
@@ -90,6 +82,18 @@ pub fn frame_label_passes_cropped(
     opts: &DatasetOptions,
     k: u32,
 ) -> Result<Option<([RgbaImage; 2], PixelRect)>, DatasetError> {
+    let (mut source, view, tb, solids) = placed_frame(scene, opts, k)?;
+    let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
+    Ok(source.label_passes_cropped(&tb, &view, region)?)
+}
+
+/// Frame `k` placed as [`generate`] places it: a camera source with its props, the
+/// camera view, the posed testbed and its label pass's solids.
+fn placed_frame(
+    scene: &Scene,
+    opts: &DatasetOptions,
+    k: u32,
+) -> Result<(FrameSource, View, Testbed, Vec<Solid>), DatasetError> {
     let mut source = FrameSource::new(scene, ViewKind::Camera)?;
     let view = View::camera(&scene.camera);
     let d = draw_frame(scene, opts, k);
@@ -100,8 +104,7 @@ pub fn frame_label_passes_cropped(
             .map(|o| controller::frames::NavFromGripper::new(DMat3::IDENTITY, o)),
     )?;
     let solids = source.solids(&tb, &view)?;
-    let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
-    Ok(source.label_passes_cropped(&tb, &view, region)?)
+    Ok((source, view, tb, solids))
 }
 
 /// What the render thread hands a frame's worker: the rendered frame, its two label
