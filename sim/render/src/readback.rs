@@ -125,12 +125,7 @@ impl Readback {
         let (rw, rh) = (r.x1 - r.x0, r.y1 - r.y0);
         let row = (rw * BYTES_PER_TEXEL) as usize;
         if (rw, rh) == (self.width, self.height) {
-            let mut pixels = Vec::with_capacity(row * rh as usize);
-            for src in mapped.chunks_exact(padded_row as usize) {
-                pixels.extend_from_slice(&src[..row]);
-            }
-            return RgbaImage::from_raw(self.width, self.height, pixels)
-                .ok_or_else(|| RenderError::Map("the buffer is smaller than the image".into()));
+            return Self::crop_of(mapped, r, padded_row);
         }
         // Each byte written once, in order: the background rows above, the region's rows
         // between their background margins, the background rows below.
@@ -168,6 +163,7 @@ pub fn read_all_in<const N: usize>(
     read_all_as(
         device, queue, encoder, targets, region, fill, timeout, false,
     )
+    .map(|(images, _)| images)
 }
 
 /// As [`read_all_in`], each image only `region` clipped to the target (`None`: all of
@@ -181,17 +177,13 @@ pub fn read_all_cropped<const N: usize>(
     region: Option<PixelRect>,
     timeout: Duration,
 ) -> Result<([RgbaImage; N], PixelRect), RenderError> {
-    let Some((first, _)) = targets.first() else {
-        return Err(RenderError::Map("no target to read back".into()));
-    };
-    let r = PixelRect::within(region, first.width, first.height);
-    let images = read_all_as(
+    read_all_as(
         device, queue, encoder, targets, region, [0; 4], timeout, true,
-    )?;
-    Ok((images, r))
+    )
 }
 
-/// [`read_all_in`] (`crop` false) or [`read_all_cropped`]'s images (`crop` true).
+/// [`read_all_in`]'s images (`crop` false) or [`read_all_cropped`]'s (`crop` true), with
+/// the rectangle read (`region` clipped to the targets).
 #[allow(clippy::too_many_arguments)]
 fn read_all_as<const N: usize>(
     device: &wgpu::Device,
@@ -202,7 +194,7 @@ fn read_all_as<const N: usize>(
     fill: [u8; 4],
     timeout: Duration,
     crop: bool,
-) -> Result<[RgbaImage; N], RenderError> {
+) -> Result<([RgbaImage; N], PixelRect), RenderError> {
     let first = targets[0].0;
     if targets
         .iter()
@@ -221,13 +213,14 @@ fn read_all_as<const N: usize>(
                 timeout: Some(timeout),
             })
             .map_err(|e| RenderError::Poll(e.to_string()))?;
-        return Ok(targets.map(|(rb, _)| {
+        let images = targets.map(|(rb, _)| {
             if crop {
                 RgbaImage::new(rw, rh)
             } else {
                 rb.fill_image(fill)
             }
-        }));
+        });
+        return Ok((images, r));
     }
     let padded_row = padded_bytes_per_row(rw);
     for (rb, texture) in &targets {
@@ -318,9 +311,10 @@ fn read_all_as<const N: usize>(
     if let Some(e) = failed {
         return Err(e);
     }
-    images
+    let images = images
         .try_into()
-        .map_err(|_| RenderError::Map("an image was not read back".into()))
+        .map_err(|_| RenderError::Map("an image was not read back".into()))?;
+    Ok((images, r))
 }
 
 #[cfg(test)]

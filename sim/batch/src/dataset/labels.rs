@@ -369,9 +369,6 @@ pub fn depth_image(
     let mut out = vec![0u16; unoccluded_ids.len()];
     let h = (unoccluded_ids.len() / w.max(1)) as u32;
     let r = PixelRect::within(region, w as u32, h);
-    // Without a lens distortion a ray's direction is (x_c, y_r, 1) from its column and
-    // its row, each computed once as `pixel_ray` does, and a row's rays can meet only the
-    // solids whose boxes hold y_r: those of `Culled::row`, taken once per row.
     // The depth of the nearest surface of `list` for `ray`, whose cast gave `hit`. The
     // (distorted) label pixel shows the ideal pinhole pixel that contains that ray's
     // point, which MSAA counted covered when all its samples are: where the ray itself
