@@ -68,6 +68,11 @@ enum Command {
     /// its spec and run indices on standard input, writes run lines on standard output.
     #[command(name = "batch-worker", hide = true)]
     BatchWorker,
+    /// A dataset's worker process (started by `docksim dataset`, not by hand): reads its
+    /// spec on standard input, writes its frames into the folder its parent holds locked
+    /// and their label lines on standard output.
+    #[command(name = "dataset-worker", hide = true)]
+    DatasetWorker,
 }
 
 fn main() -> ExitCode {
@@ -100,6 +105,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::BatchWorker => Ok(sim::batch::serve_worker(
             std::io::stdin().lock(),
             std::io::stdout().lock(),
+        )?),
+        Command::DatasetWorker => Ok(sim::dataset::serve_worker(
+            std::io::BufReader::new(std::io::stdin()),
+            std::io::stdout(),
         )?),
     }
 }

@@ -49,6 +49,7 @@ fn label_passes_drawn_in_the_tires_region_are_the_whole_passes() {
         randomize_noise: false,
         occluded_fraction: 0.5,
         progress: Default::default(),
+        workers: Default::default(),
         split: "train_pbr".into(),
         domain: sim::dataset::DomainRandomization {
             materials: true,

@@ -283,6 +283,7 @@ fn dataset_labels_match_the_scene_and_repeat() {
         randomize_noise: false,
         occluded_fraction: 0.5,
         progress: Default::default(),
+        workers: Default::default(),
         split: sim::dataset::DEFAULT_SPLIT.into(),
         domain: Default::default(),
     };
@@ -455,6 +456,7 @@ fn dataset_into_an_unwritable_folder_is_refused() {
             randomize_noise: false,
             occluded_fraction: 0.0,
             progress: Default::default(),
+            workers: Default::default(),
             split: sim::dataset::DEFAULT_SPLIT.into(),
             domain: Default::default(),
         },
@@ -643,6 +645,7 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
         randomize_noise: true,
         occluded_fraction: 0.7,
         progress: Default::default(),
+        workers: Default::default(),
         split: "train_pbr".into(),
         // Distractors, textures and materials: their pixels must follow the labels too.
         domain: sim::dataset::DomainRandomization {
@@ -653,23 +656,54 @@ fn dataset_depth_masks_and_model_agree_with_the_pose() {
     };
     sim::dataset::generate(&s, &opts).expect("dataset");
     let sd = out.join("train_pbr/000000");
-    // Seeded: the same options elsewhere give the same frames, byte for byte.
+    // Seeded: the same options elsewhere give the same files, byte for byte, made in
+    // worker processes (`docksim dataset-worker`) as in this process's threads.
     let again = dir.path().join("again");
-    sim::dataset::generate(
+    let summary = sim::dataset::generate(
         &s,
         &sim::dataset::DatasetOptions {
             out: again.clone(),
+            workers: sim::batch::Workers::Processes(env!("CARGO_BIN_EXE_docksim").into()),
             ..opts.clone()
         },
     )
-    .expect("dataset again");
-    for k in 0..3 {
-        let rel = format!("train_pbr/000000/rgb/{k:06}.png");
+    .expect("dataset again, in worker processes");
+    if std::thread::available_parallelism().map_or(1, std::num::NonZero::get) > 1 {
+        assert_eq!(summary.processes, 2, "three frames, two cores or more");
+    }
+    let mut files = Vec::new();
+    let mut dirs = vec![out.clone()];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).expect("read_dir") {
+            let p = e.expect("entry").path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else {
+                files.push(p.strip_prefix(&out).expect("inside").to_owned());
+            }
+        }
+    }
+    assert!(files.len() > 20, "{files:?}");
+    for rel in &files {
         let (a, b) = (
-            std::fs::read(out.join(&rel)),
-            std::fs::read(again.join(&rel)),
+            std::fs::read(out.join(rel)).expect("file"),
+            std::fs::read(again.join(rel)).expect("the same file made by workers"),
         );
-        assert!(a.expect("rgb") == b.expect("rgb again"), "{rel} differs");
+        let name = rel.to_string_lossy();
+        if name == ".docksim.lock" {
+            continue;
+        }
+        if name == "labels.jsonl" {
+            // Appended as frames finish: the same lines, in any order.
+            let sorted = |t: &[u8]| {
+                let mut l: Vec<Vec<u8>> = t.split(|&c| c == b'\n').map(<[u8]>::to_vec).collect();
+                l.sort();
+                l
+            };
+            assert_eq!(sorted(&a), sorted(&b), "{name} differs");
+        } else {
+            assert!(a == b, "{name} differs");
+        }
     }
     let cams = read_json(&sd.join("scene_camera.json"));
     let gts = read_json(&sd.join("scene_gt.json"));

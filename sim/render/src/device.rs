@@ -794,6 +794,8 @@ impl Renderer {
         if !self.set_scissor(pass, region) {
             return;
         }
+        // The pixels drawn: the region, or the whole target.
+        let drawn = PixelRect::within(region, self.width, self.height);
         let mut bound: Option<*const wgpu::RenderPipeline> = None;
         for (k, inst) in draw.instances.iter().enumerate() {
             let p = pipeline(k, inst.pattern.kind != PatternKind::None);
@@ -802,8 +804,8 @@ impl Renderer {
                 bound = Some(std::ptr::from_ref(p));
             }
             let mesh = &self.meshes[inst.mesh_id.0];
-            // An instance wholly outside the region draws nothing there: left out.
-            if region.is_some_and(|r| misses(&mesh.corners, &inst.model, camera, r)) {
+            // An instance wholly outside the drawn pixels draws nothing there: left out.
+            if misses(&mesh.corners, &inst.model, camera, drawn) {
                 continue;
             }
             let k = k as u64;

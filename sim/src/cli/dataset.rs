@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use super::common::{SceneArgs, terminal_progress};
+use super::common::{JobsAs, SceneArgs, terminal_progress};
 
 /// The arguments of `docksim dataset`.
 #[derive(clap::Args, Debug)]
@@ -49,6 +49,11 @@ pub struct DatasetArgs {
     /// labels alike (cam_K as it is, cam_dist zeros), as an undistorted camera image.
     #[arg(long)]
     pub undistorted: bool,
+    /// Where the frames are made: worker processes of this binary, one a core (each
+    /// with its own llvmpipe rasterizer: faster), or threads of this process. The files
+    /// are the same either way.
+    #[arg(long, value_enum, default_value_t = JobsAs::Processes)]
+    pub jobs_as: JobsAs,
 }
 
 /// Writes (or resumes) the dataset and reports its speed on stderr.
@@ -81,6 +86,10 @@ pub fn run(args: DatasetArgs) -> Result<()> {
                 args.distractors
             },
         },
+        workers: match std::env::current_exe() {
+            Ok(exe) if args.jobs_as == JobsAs::Processes => sim::batch::Workers::Processes(exe),
+            _ => sim::batch::Workers::Threads,
+        },
     };
     let summary = sim::dataset::generate(&s, &opts)
         .with_context(|| format!("dataset of {}", args.scene.scene.display()))?;
@@ -105,11 +114,21 @@ pub fn run(args: DatasetArgs) -> Result<()> {
     let made = f64::from((summary.frames - summary.resumed).max(1));
     let st = &summary.stages;
     eprintln!(
-        "docksim: per frame: render {:.1} ms (two render threads); label {:.1} ms, PNG encode {:.1} ms (two workers); write {:.1} ms (two I/O threads)",
+        "docksim: per frame: render {:.1} ms ({}); label {:.1} ms, PNG encode {:.1} ms (two workers{}); write {:.1} ms (two I/O threads{})",
         st.render_s * 1e3 / made,
+        if summary.processes > 0 {
+            format!(
+                "one render thread in each of {} processes",
+                summary.processes
+            )
+        } else {
+            "two render threads".to_owned()
+        },
         st.label_s * 1e3 / made,
         st.encode_s * 1e3 / made,
+        if summary.processes > 0 { " each" } else { "" },
         st.write_s * 1e3 / made,
+        if summary.processes > 0 { " each" } else { "" },
     );
     Ok(())
 }

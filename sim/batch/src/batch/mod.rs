@@ -40,7 +40,8 @@ pub use merge::{merge, merge_with};
 pub use run::{RunLine, run_batch, run_batch_counted, run_one};
 pub use shard::{shard_from, shard_from_env};
 pub use stats::{Quantiles, Summary, mcnemar_exact, summary, wilson};
-pub use worker::{WORKER_COMMAND, WorkerSpec, Workers, serve as serve_worker};
+pub(crate) use worker::read_line;
+pub use worker::{INLINE_RASTER, WORKER_COMMAND, WorkerSpec, Workers, serve as serve_worker};
 
 /// Why a batch could not run or merge.
 #[derive(Debug, thiserror::Error)]

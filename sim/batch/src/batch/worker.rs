@@ -85,7 +85,11 @@ impl WorkerSpec {
 }
 
 /// One line of at most `max` bytes (newline excluded); `None` at the end of the input.
-fn read_line(input: &mut impl BufRead, max: u64, what: &str) -> Result<Option<String>, String> {
+pub(crate) fn read_line(
+    input: &mut impl BufRead,
+    max: u64,
+    what: &str,
+) -> Result<Option<String>, String> {
     let mut buf = Vec::new();
     let n = input
         .by_ref()

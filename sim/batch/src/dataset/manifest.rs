@@ -61,7 +61,7 @@ pub const MANIFEST: &str = "dataset.json";
 pub const LABEL_LINES: &str = "labels.jsonl";
 
 /// Longest label line read back, bytes (a line is 2-40 KB, most of it the RLE mask).
-const MAX_LABEL_LINE_BYTES: u64 = 1 << 20;
+pub(super) const MAX_LABEL_LINE_BYTES: u64 = 1 << 20;
 
 /// Why a folder cannot take a dataset; the message leaves the folder out (the caller,
 /// [`DatasetError::Folder`], names it) and an underlying error (I/O, JSON) is the source.

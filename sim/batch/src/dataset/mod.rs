@@ -35,8 +35,14 @@
 //! resumes it, making only the missing frames; the BOP and COCO files are written, from
 //! the lines, once every frame is complete, identical to those of an uninterrupted run.
 //! Any other non-empty folder (another dataset's, one without `dataset.json`) is refused,
-//! one process writes a folder at a time (`.docksim.lock`), and the first write error
-//! stops the run.
+//! one run writes a folder at a time (`.docksim.lock`, held by the `docksim dataset`
+//! process; its worker processes write only into the folder it holds locked, and stop
+//! when it ends), and the first write error stops the run.
+//!
+//! **Where the frames are made.** The CLI makes them in one worker process a core
+//! (`docksim dataset-worker`, see `workers.rs`), each with its own rasterizer; a library
+//! caller, in the threads of its own process ([`DatasetOptions::workers`]). The files are
+//! the same, byte for byte.
 
 mod bop;
 mod coco;
@@ -45,9 +51,11 @@ mod generate;
 mod images;
 mod labels;
 mod manifest;
+mod pipeline;
 mod readme;
 #[cfg(test)]
 mod tests;
+mod workers;
 
 use std::path::{Path, PathBuf};
 
@@ -57,14 +65,14 @@ use crate::world::testbed::TestbedError;
 pub use bop::{SYMMETRY_X180, cam_dist_opencv, cam_k_opencv, frame_labels_json, gear_model_mesh};
 pub use coco::{FLIP_PAIRS, KPT_OKS_SIGMAS, coco_rle, coco_rle_within};
 pub use domain::{DomainRandomization, MAX_DISTRACTORS};
-pub use generate::{
-    LabelPasses, StageTimes, frame_label_passes, frame_label_passes_cropped, generate,
-};
+pub use generate::{LabelPasses, frame_label_passes, frame_label_passes_cropped, generate};
 pub use images::{encode_png, write_image_atomic, write_png_atomic};
 pub use labels::{
     DEPTH_SCALE, FrameLabels, depth_image, label_frame, tire_ids, tire_ids_cropped, tire_ids_in,
 };
 pub use manifest::{DatasetManifest, FolderError, LABEL_LINES, MANIFEST, RENDER_VERSION};
+pub use pipeline::StageTimes;
+pub use workers::{WORKER_COMMAND, serve as serve_worker};
 
 /// BOP object id of the gear.
 pub const GEAR_OBJ_ID: u32 = 1;
@@ -101,6 +109,10 @@ pub struct DatasetOptions {
     pub split: String,
     /// Domain randomization beyond light and noise (materials, backdrop, distractors).
     pub domain: DomainRandomization,
+    /// Where the frames are made: threads of this process (the default), or worker
+    /// processes of this executable (`docksim dataset-worker`; the CLI's default), each
+    /// with its own rasterizer. The files are the same either way.
+    pub workers: crate::batch::Workers,
 }
 
 /// Most frames in one dataset (`--frames`).
@@ -128,6 +140,8 @@ pub struct DatasetSummary {
     pub adapter: String,
     /// Where the time went, summed over the frames made.
     pub stages: StageTimes,
+    /// The worker processes the frames were made in (0: threads of this process).
+    pub processes: u32,
 }
 
 /// Why a dataset run failed.
@@ -144,6 +158,10 @@ pub enum DatasetError {
     /// A bad option.
     #[error("{0}")]
     Option(String),
+    /// A dataset worker process failed (its error, as it said it), or broke its
+    /// protocol.
+    #[error("{0}")]
+    Worker(String),
     /// The scene cannot be placed.
     #[error(transparent)]
     Testbed(#[from] TestbedError),
