@@ -42,7 +42,7 @@ pub struct MonteCarloArgs {
 /// `--jobs-as`.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JobsAs {
-    /// Worker processes (`docksim batch-worker`), at `--jobs` 2 or more.
+    /// Worker processes (`docksim batch-worker`), one a job.
     Processes,
     /// Threads of this process.
     Threads,
@@ -52,9 +52,7 @@ impl MonteCarloArgs {
     /// Where the batch's jobs run.
     pub fn workers(&self) -> sim::batch::Workers {
         match std::env::current_exe() {
-            Ok(exe) if self.jobs > 1 && self.jobs_as == JobsAs::Processes => {
-                sim::batch::Workers::Processes(exe)
-            }
+            Ok(exe) if self.jobs_as == JobsAs::Processes => sim::batch::Workers::Processes(exe),
             _ => sim::batch::Workers::Threads,
         }
     }

@@ -41,7 +41,9 @@ pub use run::{RunLine, run_batch, run_batch_counted, run_one};
 pub use shard::{shard_from, shard_from_env};
 pub use stats::{Quantiles, Summary, mcnemar_exact, summary, wilson};
 pub(crate) use worker::read_line;
-pub use worker::{INLINE_RASTER, WORKER_COMMAND, WorkerSpec, Workers, serve as serve_worker};
+pub use worker::{
+    INLINE_RASTER, WORKER_COMMAND, WorkerSpec, Workers, inline_raster, serve as serve_worker,
+};
 
 /// Why a batch could not run or merge.
 #[derive(Debug, thiserror::Error)]
@@ -146,7 +148,7 @@ pub struct BatchOptions {
     /// slower.
     pub whole_frames: bool,
     /// Where the jobs run: threads of this process, or worker processes of a docksim
-    /// binary (the CLI's choice at `--jobs` 2 or more; see [`Workers`]).
+    /// binary (the CLI's choice; see [`Workers`]).
     pub workers: Workers,
 }
 

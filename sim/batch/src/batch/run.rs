@@ -388,7 +388,7 @@ pub fn run_batch_counted(
         whole_frames: opts.whole_frames,
     };
     let processes = match &opts.workers {
-        Workers::Processes(exe) if jobs > 1 => {
+        Workers::Processes(exe) => {
             let exact = spec.reaches_a_worker_exactly();
             if !exact {
                 eprintln!(
@@ -470,8 +470,7 @@ fn run_on_processes(
         Ok(s) => s,
         Err(e) => return Some(format!("the batch's worker spec: {e}")),
     };
-    let inline_raster =
-        jobs >= std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let inline_raster = super::worker::inline_raster(jobs);
     let todo = Mutex::new(todo);
     let failure: Mutex<Option<String>> = Mutex::new(None);
     let fail = |reason: String| {

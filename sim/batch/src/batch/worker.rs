@@ -34,20 +34,36 @@ pub enum Workers {
     #[default]
     Threads,
     /// Worker processes of this executable, a docksim binary started with the
-    /// `batch-worker` argument (the CLI, at `--jobs` 2 or more).
+    /// `batch-worker` argument, one a job (the CLI's default).
     Processes(PathBuf),
 }
 
 /// The subcommand that makes a docksim binary a worker.
 pub const WORKER_COMMAND: &str = "batch-worker";
 
-/// The environment a worker gets when the workers are at least as many as the cores:
+/// The environment a worker gets when each has at most two cores (see [`inline_raster`]):
 /// Mesa's llvmpipe then rasterizes on the calling thread instead of its own threads
 /// (`LP_NUM_THREADS=0`). Each worker process has its own llvmpipe, and by default each
 /// starts a rasterizer thread per core: with every core already running a worker, those
-/// threads only add hand-overs. The pixels are the same (llvmpipe's tiles are drawn the
-/// same whichever thread draws them); the figures are in the README.
+/// threads only add hand-overs, and one worker on two cores gains nothing from them
+/// either (it spends 8-18 % more CPU for the same runs/min). The pixels are the same
+/// (llvmpipe's tiles are drawn the same whichever thread draws them); the figures are in
+/// the README.
 pub const INLINE_RASTER: (&str, &str) = ("LP_NUM_THREADS", "0");
+
+/// With [`INLINE_RASTER`], a worker's own parallel loops (the camera noise of a whole
+/// frame) run on its thread alone too (`RAYON_NUM_THREADS=1`): with a worker a core, a
+/// second rayon thread only spins beside the other worker (one worker on two cores:
+/// 6.37 s of CPU for 12 runs against 6.85 with two rayon threads, 112.8 runs/min against
+/// 109.0). A run is the same whatever the threads (its noise is counter-based).
+pub const INLINE_LOOPS: (&str, &str) = ("RAYON_NUM_THREADS", "1");
+
+/// Whether `workers` worker processes rasterize inline ([`INLINE_RASTER`]): when each
+/// has at most two cores. Measured on two cores, with one and two workers; with more
+/// cores a worker alone keeps llvmpipe's threads.
+pub fn inline_raster(workers: usize) -> bool {
+    2 * workers >= std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
+}
 
 /// The longest spec line a worker reads (a scene is a few kB).
 const MAX_SPEC_LINE: u64 = 16 << 20;
@@ -162,13 +178,18 @@ pub(crate) struct WorkerProcess {
 }
 
 impl WorkerProcess {
-    /// Starts `exe batch-worker` and sends it `spec`. With `inline_raster` (the workers
-    /// fill the cores), the worker's llvmpipe draws on the worker's own thread
-    /// ([`INLINE_RASTER`]) unless the user has set that variable.
+    /// Starts `exe batch-worker` and sends it `spec`. With `inline_raster` (see
+    /// [`inline_raster`]), the worker's llvmpipe and parallel loops run on the worker's
+    /// own thread ([`INLINE_RASTER`], [`INLINE_LOOPS`]) unless the user has set those
+    /// variables.
     pub(crate) fn start(exe: &Path, spec: &str, inline_raster: bool) -> Result<Self, String> {
         let mut command = Command::new(exe);
-        if inline_raster && std::env::var_os(INLINE_RASTER.0).is_none() {
-            command.env(INLINE_RASTER.0, INLINE_RASTER.1);
+        if inline_raster {
+            for (key, value) in [INLINE_RASTER, INLINE_LOOPS] {
+                if std::env::var_os(key).is_none() {
+                    command.env(key, value);
+                }
+            }
         }
         let mut child = command
             .arg(WORKER_COMMAND)

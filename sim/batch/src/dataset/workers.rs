@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use super::manifest::MAX_LABEL_LINE_BYTES;
 use super::pipeline::{Made, StageTimes, make_frames};
 use super::{DatasetError, DatasetOptions, DomainRandomization, RENDER_VERSION};
-use crate::batch::{INLINE_RASTER, Workers, read_line};
+use crate::batch::{INLINE_RASTER, Workers, inline_raster, read_line};
 use crate::output::LOCK_FILE;
 use crate::scene::Scene;
 
@@ -350,9 +350,10 @@ impl Plan {
         let mut stdins: Vec<Mutex<Option<ChildStdin>>> = Vec::with_capacity(self.specs.len());
         for (make, text) in &self.specs {
             let mut command = Command::new(&self.exe);
-            // Every core runs a worker: each rasterizes on its own thread.
+            // A worker a core (or two): each rasterizes on its own thread.
+            let inline = inline_raster(self.specs.len());
             for (key, value) in [INLINE_RASTER, MALLOC_TUNABLES] {
-                if std::env::var_os(key).is_none() {
+                if std::env::var_os(key).is_none() && (inline || key != INLINE_RASTER.0) {
                     command.env(key, value);
                 }
             }
