@@ -177,6 +177,91 @@ fn dataset_interrupted_is_usable_and_resumes_to_the_same_files() {
     assert_eq!(coco["images"].as_array().map(Vec::len), Some(40));
 }
 
+/// A dataset whose worker process dies mid-run stops with that worker named, stops the
+/// other, keeps only complete frames in `labels.jsonl`, and the same command resumes it.
+#[cfg(target_os = "linux")]
+#[test]
+fn dataset_stops_when_a_worker_process_dies_and_resumes() {
+    if std::thread::available_parallelism().map_or(1, std::num::NonZero::get) < 2 {
+        return; // One core: the frames are made in threads, no worker to kill.
+    }
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("ds");
+    let args = [
+        "dataset",
+        SCENE,
+        "--frames",
+        "60",
+        "--seed",
+        "3",
+        "--out",
+        &s(&out),
+    ];
+    let child = Command::new(env!("CARGO_BIN_EXE_docksim"))
+        .args(args)
+        .current_dir(root())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let parent = child.id().to_string();
+    // The parent's `docksim dataset-worker` children, once the first frame is listed.
+    let workers = || -> Vec<String> {
+        let mut found = Vec::new();
+        for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+            let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+            let ppid = stat
+                .rsplit(')')
+                .next()
+                .and_then(|t| t.split_whitespace().nth(1));
+            let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+            if ppid == Some(parent.as_str())
+                && String::from_utf8_lossy(&cmd).contains("dataset-worker")
+            {
+                found.push(e.file_name().to_string_lossy().into_owned());
+            }
+        }
+        found
+    };
+    let lines = out.join("labels.jsonl");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&lines).map_or(0, |t| t.lines().count()) < 2
+        && t0.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let pids = workers();
+    assert_eq!(pids.len(), 2, "two workers on two cores: {pids:?}");
+    let killed = Command::new("kill")
+        .args(["-KILL", &pids[0]])
+        .status()
+        .expect("kill");
+    assert!(killed.success());
+    let o = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "a dead worker fails the dataset: {err}"
+    );
+    assert!(
+        err.contains("ended before it finished (signal: 9"),
+        "the dead worker named: {err}"
+    );
+    assert!(
+        err.contains("run the same command again to resume"),
+        "{err}"
+    );
+    assert!(workers().is_empty(), "the other worker stopped too");
+    // Only complete frames are listed; the same command completes the dataset.
+    let listed = std::fs::read_to_string(&lines).expect("labels");
+    assert!(listed.lines().count() < 60, "stopped before the end");
+    let o = docksim(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let coco: serde_json::Value =
+        serde_json::from_slice(&read_bytes(&out.join("coco_keypoints.json"))).expect("JSON");
+    assert_eq!(coco["images"].as_array().map(Vec::len), Some(60));
+    assert!(partial_files(&out).is_empty(), "{:?}", partial_files(&out));
+}
+
 /// Defect 11: a dataset stops at its first write error, reports that one, and leaves no
 /// `.partial` file.
 #[test]
