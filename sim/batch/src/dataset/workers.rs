@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use super::manifest::MAX_LABEL_LINE_BYTES;
 use super::pipeline::{Made, StageTimes, make_frames};
 use super::{DatasetError, DatasetOptions, DomainRandomization, RENDER_VERSION};
-use crate::batch::{INLINE_RASTER, Workers, inline_raster, read_line};
+use crate::batch::{INLINE_LOOPS, INLINE_RASTER, Workers, inline_raster, read_line};
 use crate::output::LOCK_FILE;
 use crate::scene::Scene;
 
@@ -350,10 +350,17 @@ impl Plan {
         let mut stdins: Vec<Mutex<Option<ChildStdin>>> = Vec::with_capacity(self.specs.len());
         for (make, text) in &self.specs {
             let mut command = Command::new(&self.exe);
-            // A worker a core (or two): each rasterizes on its own thread.
+            // A worker a core (or two): each rasterizes and runs its noise loops on its own
+            // thread (randomized frames, 8 alternated rounds: faster in each, 28.2 against
+            // 26.6 frames/s at the median, CPU 13.3 s against 13.8 per 200 frames).
             let inline = inline_raster(self.specs.len());
-            for (key, value) in [INLINE_RASTER, MALLOC_TUNABLES] {
-                if std::env::var_os(key).is_none() && (inline || key != INLINE_RASTER.0) {
+            let settings = [
+                (INLINE_RASTER, inline),
+                (INLINE_LOOPS, inline),
+                (MALLOC_TUNABLES, true),
+            ];
+            for ((key, value), wanted) in settings {
+                if wanted && std::env::var_os(key).is_none() {
                     command.env(key, value);
                 }
             }
