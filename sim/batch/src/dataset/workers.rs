@@ -351,8 +351,8 @@ impl Plan {
         for (make, text) in &self.specs {
             let mut command = Command::new(&self.exe);
             // A worker a core (or two): each rasterizes and runs its noise loops on its own
-            // thread (randomized frames, 8 alternated rounds: faster in each, 28.2 against
-            // 26.6 frames/s at the median, CPU 13.3 s against 13.8 per 200 frames).
+            // thread (randomized frames, 8 alternated rounds: faster in each, 28.5 against
+            // 26.5 frames/s at the median, CPU 13.4 s against 14.4 per 200 frames).
             let inline = inline_raster(self.specs.len());
             let settings = [
                 (INLINE_RASTER, inline),
