@@ -24,7 +24,7 @@
 use std::collections::HashSet;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{ChildStdin, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -348,6 +348,17 @@ impl Plan {
     ) -> Result<Made, DatasetError> {
         let mut children = Vec::with_capacity(self.specs.len());
         let mut stdins: Vec<Mutex<Option<ChildStdin>>> = Vec::with_capacity(self.specs.len());
+        // A worker that cannot be started stops those started before it (their input
+        // closes) and is waited for with them.
+        let abandon = |children: Vec<(Child, BufReader<ChildStdout>, HashSet<u32>)>,
+                       stdins: Vec<Mutex<Option<ChildStdin>>>,
+                       e: DatasetError| {
+            drop(stdins);
+            for (mut c, _, _) in children {
+                let _ = c.wait();
+            }
+            Err(e)
+        };
         for (make, text) in &self.specs {
             let mut command = Command::new(&self.exe);
             // A worker a core (or two): each rasterizes and runs its noise loops on its own
@@ -364,34 +375,41 @@ impl Plan {
                     command.env(key, value);
                 }
             }
-            let mut child = command
+            let spawned = command
                 .arg(WORKER_COMMAND)
                 .stdin(Stdio::piped())
                 .stdout(Stdio::piped())
                 .stderr(Stdio::inherit())
-                .spawn()
-                .map_err(|e| {
-                    DatasetError::Worker(format!(
+                .spawn();
+            let mut child = match spawned {
+                Ok(c) => c,
+                Err(e) => {
+                    let e = DatasetError::Worker(format!(
                         "cannot start the dataset worker {}: {e}",
                         self.exe.display()
-                    ))
-                })?;
+                    ));
+                    return abandon(children, stdins, e);
+                }
+            };
             let (Some(mut stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
                 let _ = child.kill();
                 let _ = child.wait();
-                return Err(DatasetError::Worker(
+                let e = DatasetError::Worker(
                     "the dataset worker's standard input or output is not piped".into(),
-                ));
+                );
+                return abandon(children, stdins, e);
             };
             if let Err(e) = stdin
                 .write_all(text.as_bytes())
                 .and_then(|()| stdin.write_all(b"\n"))
                 .and_then(|()| stdin.flush())
             {
+                drop(stdin);
                 let status = child.wait().map(|s| s.to_string()).unwrap_or_default();
-                return Err(DatasetError::Worker(format!(
+                let e = DatasetError::Worker(format!(
                     "cannot send the dataset worker its spec ({e}; it ended: {status})"
-                )));
+                ));
+                return abandon(children, stdins, e);
             }
             let part: HashSet<u32> = make.iter().copied().collect();
             children.push((child, BufReader::new(stdout), part));
@@ -571,6 +589,31 @@ mod tests {
             assert_eq!(spec.scene, s);
             assert_eq!(spec.options(), options(dir.path(), Workers::Threads));
         }
+    }
+
+    #[test]
+    fn a_worker_that_cannot_start_fails_the_dataset_and_names_it() {
+        if jobs(2) < 2 {
+            return; // One core: the frames are made in threads.
+        }
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = dir.path().join("ds");
+        let missing = dir.path().join("no-such-docksim");
+        let mut opts = options(&out, Workers::Processes(missing.clone()));
+        opts.frames = 2;
+        let err = super::super::generate(&scene(), &opts)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("cannot start the dataset worker") && err.contains("no-such-docksim"),
+            "{err}"
+        );
+        assert!(
+            !out.join("labels.jsonl").exists()
+                || std::fs::read(out.join("labels.jsonl"))
+                    .expect("labels")
+                    .is_empty()
+        );
     }
 
     #[test]
