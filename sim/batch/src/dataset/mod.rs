@@ -87,8 +87,10 @@ pub const KEYPOINT_NAMES: [&str; 7] = [
     "tire_c",
 ];
 
-/// What `docksim dataset` does.
-#[derive(Debug, Clone, PartialEq)]
+/// What `docksim dataset` does. Serialized (for a dataset's worker processes) without
+/// `progress` and `workers`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DatasetOptions {
     /// Number of frames.
     pub frames: u32,
@@ -104,6 +106,7 @@ pub struct DatasetOptions {
     /// without the plan's tilt, its gripper hiding part of the tires.
     pub occluded_fraction: f64,
     /// Where progress goes (nowhere by default).
+    #[serde(skip)]
     pub progress: crate::output::ProgressSink,
     /// BOP split folder the scene goes in (`DIR/SPLIT/000000/`); [`DEFAULT_SPLIT`].
     pub split: String,
@@ -112,6 +115,7 @@ pub struct DatasetOptions {
     /// Where the frames are made: threads of this process (the default), or worker
     /// processes of this executable (`docksim dataset-worker`; the CLI's default), each
     /// with its own rasterizer. The files are the same either way.
+    #[serde(skip)]
     pub workers: crate::batch::Workers,
 }
 

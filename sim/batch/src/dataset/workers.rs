@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use super::manifest::MAX_LABEL_LINE_BYTES;
 use super::pipeline::{Made, StageTimes, make_frames};
-use super::{DatasetError, DatasetOptions, DomainRandomization, RENDER_VERSION};
+use super::{DatasetError, DatasetOptions, RENDER_VERSION};
 use crate::batch::{INLINE_LOOPS, INLINE_RASTER, Workers, inline_raster, read_line};
 use crate::output::LOCK_FILE;
 use crate::scene::Scene;
@@ -67,29 +67,14 @@ const MAX_MESSAGE_LINE: u64 = 4 * MAX_LABEL_LINE_BYTES;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorkerSpec {
-    /// The parent's [`RENDER_VERSION`] and crate version: a worker of another build
-    /// refuses to run.
+    /// The parent's [`RENDER_VERSION`]: a worker of another build refuses to run.
     pub render_version: u32,
     /// The parent's crate version.
     pub version: String,
     /// The dataset's scene.
     pub scene: Scene,
-    /// The dataset's options (frames, seed, folder, randomization, split).
-    pub frames: u32,
-    /// Master seed.
-    pub seed: u64,
-    /// The dataset's folder (locked by the parent).
-    pub out: PathBuf,
-    /// `--randomize-lighting`.
-    pub randomize_lighting: bool,
-    /// `--randomize-noise`.
-    pub randomize_noise: bool,
-    /// `--occluded-fraction`.
-    pub occluded_fraction: f64,
-    /// `--split`.
-    pub split: String,
-    /// Materials, backdrop, distractors.
-    pub domain: DomainRandomization,
+    /// The dataset's options (its folder is the one the parent holds locked).
+    pub options: DatasetOptions,
     /// The frames this worker makes.
     pub make: Vec<u32>,
 }
@@ -100,31 +85,12 @@ impl WorkerSpec {
             render_version: RENDER_VERSION,
             version: env!("CARGO_PKG_VERSION").to_owned(),
             scene: scene.clone(),
-            frames: opts.frames,
-            seed: opts.seed,
-            out: opts.out.clone(),
-            randomize_lighting: opts.randomize_lighting,
-            randomize_noise: opts.randomize_noise,
-            occluded_fraction: opts.occluded_fraction,
-            split: opts.split.clone(),
-            domain: opts.domain,
+            options: DatasetOptions {
+                progress: crate::output::ProgressSink::default(),
+                workers: Workers::Threads,
+                ..opts.clone()
+            },
             make,
-        }
-    }
-
-    /// The options it stands for (no progress, threads).
-    fn options(&self) -> DatasetOptions {
-        DatasetOptions {
-            frames: self.frames,
-            seed: self.seed,
-            out: self.out.clone(),
-            randomize_lighting: self.randomize_lighting,
-            randomize_noise: self.randomize_noise,
-            occluded_fraction: self.occluded_fraction,
-            progress: crate::output::ProgressSink::default(),
-            split: self.split.clone(),
-            domain: self.domain,
-            workers: Workers::Threads,
         }
     }
 }
@@ -244,8 +210,8 @@ pub fn serve(
             spec.version, spec.render_version
         )));
     }
-    check_parent_lock(&spec.out).map_err(bad)?;
-    let opts = spec.options();
+    check_parent_lock(&spec.options.out).map_err(bad)?;
+    let opts = &spec.options;
     let output = Mutex::new(output);
     let send = |m: &Message| -> Result<(), DatasetError> {
         let mut text =
@@ -268,7 +234,7 @@ pub fn serve(
         });
         let made = make_frames(
             &spec.scene,
-            &opts,
+            opts,
             &spec.make,
             1,
             &stopped,
@@ -538,6 +504,7 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dataset::DomainRandomization;
 
     fn scene() -> Scene {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/z-motion.json");
@@ -587,7 +554,7 @@ mod tests {
             let spec: WorkerSpec = serde_json::from_str(text).expect("spec");
             assert_eq!(&spec.make, make);
             assert_eq!(spec.scene, s);
-            assert_eq!(spec.options(), options(dir.path(), Workers::Threads));
+            assert_eq!(spec.options, options(dir.path(), Workers::Threads));
         }
     }
 
