@@ -54,7 +54,8 @@ struct RenderedFrame {
 }
 
 /// Per-stage wall times of the frames made, s (summed over frames; the render stage runs
-/// on two render threads, the worker stages on two threads beside them).
+/// on the render threads, two in one process or one in each worker process, the worker
+/// stages on two threads beside them in each).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageTimes {
     /// Placing the testbed and rendering (colour with its camera effects, two label
