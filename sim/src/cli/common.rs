@@ -48,13 +48,21 @@ pub enum JobsAs {
     Threads,
 }
 
+impl JobsAs {
+    /// Where the jobs run: worker processes of this executable (when it can be found), or
+    /// threads of this process.
+    pub fn workers(self) -> sim::batch::Workers {
+        match std::env::current_exe() {
+            Ok(exe) if self == JobsAs::Processes => sim::batch::Workers::Processes(exe),
+            _ => sim::batch::Workers::Threads,
+        }
+    }
+}
+
 impl MonteCarloArgs {
     /// Where the batch's jobs run.
     pub fn workers(&self) -> sim::batch::Workers {
-        match std::env::current_exe() {
-            Ok(exe) if self.jobs_as == JobsAs::Processes => sim::batch::Workers::Processes(exe),
-            _ => sim::batch::Workers::Threads,
-        }
+        self.jobs_as.workers()
     }
 }
 

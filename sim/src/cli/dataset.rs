@@ -86,10 +86,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
                 args.distractors
             },
         },
-        workers: match std::env::current_exe() {
-            Ok(exe) if args.jobs_as == JobsAs::Processes => sim::batch::Workers::Processes(exe),
-            _ => sim::batch::Workers::Threads,
-        },
+        workers: args.jobs_as.workers(),
     };
     let summary = sim::dataset::generate(&s, &opts)
         .with_context(|| format!("dataset of {}", args.scene.scene.display()))?;

@@ -351,9 +351,11 @@ fn worker_processes_write_the_runs_that_threads_and_one_job_write() {
     let processes = lines("p", "2", "processes");
     let threads = lines("t", "2", "threads");
     let one = lines("o", "1", "processes");
+    let one_thread = lines("ot", "1", "threads");
     assert_eq!(processes.0.len(), 6);
     assert_eq!(processes, threads);
     assert_eq!(processes, one);
+    assert_eq!(processes, one_thread);
 }
 
 /// A worker that is not a docksim worker (here `/bin/false`) stops the batch with the
