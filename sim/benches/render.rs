@@ -196,6 +196,14 @@ fn testbed(c: &mut Criterion) {
             black_box((depth, json))
         })
     });
+    // A plain frame's rgb file as a worker encodes it: alpha dropped, PNG (fast, Sub).
+    let frame = match source.frame(&tb, 1) {
+        Ok(f) => f,
+        Err(e) => panic!("{e}"),
+    };
+    g.bench_function("dataset_rgb_png", |b| {
+        b.iter(|| black_box(sim::dataset::encode_png(&frame)).is_ok())
+    });
     let rest = scene
         .target
         .as_ref()
