@@ -204,6 +204,27 @@ fn testbed(c: &mut Criterion) {
     g.bench_function("dataset_rgb_png", |b| {
         b.iter(|| black_box(sim::dataset::encode_png(&frame)).is_ok())
     });
+    // A randomized frame's finish (exposure, σ = 1.5 noise, 8-bit rounding) as its file
+    // holds it: RGBA with the alpha dropped after, against the RGB finish datasets use
+    // (the same bytes; each iteration also copies the rendered sub-frame).
+    let sub = match source.capture(&tb) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let mut processor = sim::render::EffectsProcessor::new();
+    let mut noisy_fx = scene.noise;
+    noisy_fx.pixel_sigma = 1.5;
+    g.bench_function("dataset_noisy_finish_rgba_then_rgb", |b| {
+        b.iter(|| {
+            let img = processor.apply_owned(sub.clone(), &scene.camera, &noisy_fx, 7);
+            black_box(img.map(|i| sim::render::effects::rgb_of(i.as_raw())))
+        })
+    });
+    g.bench_function("dataset_noisy_finish_rgb", |b| {
+        b.iter(|| {
+            black_box(processor.apply_owned_rgb(sub.clone(), &scene.camera, &noisy_fx, 7)).is_ok()
+        })
+    });
     let rest = scene
         .target
         .as_ref()

@@ -4,10 +4,10 @@
 //! lens map for every frame of a run.
 
 use controller::camera::Camera;
-use image::RgbaImage;
+use image::{RgbImage, RgbaImage};
 
 use controller::vision::PixelRect;
-use docksim_render::effects::develops_in_part;
+use docksim_render::effects::{develops_in_part, rgb_of};
 use docksim_render::{
     CameraEffects, Developed, DrawList, EffectsProcessor, Prop, RenderError, Renderer,
     TestbedStyle, View,
@@ -120,6 +120,23 @@ impl FrameSource {
     pub fn frame(&mut self, testbed: &Testbed, seed: u64) -> Result<RgbaImage, RenderError> {
         let subframes = self.capture(testbed)?;
         Ok(self.develop(subframes, seed, None)?.image)
+    }
+
+    /// [`Self::frame`] as RGB bytes (its alpha dropped), as image files hold it: the same
+    /// values, finished without the alpha (see [`EffectsProcessor::apply_owned_rgb`]).
+    pub fn frame_rgb(&mut self, testbed: &Testbed, seed: u64) -> Result<RgbImage, RenderError> {
+        let mut subframes = self.capture(testbed)?;
+        match self.kind {
+            ViewKind::Camera => {
+                self.processor
+                    .apply_owned_rgb(subframes, &self.camera, &self.effects, seed)
+            }
+            ViewKind::Overview => {
+                let img = subframes.swap_remove(0);
+                RgbImage::from_raw(img.width(), img.height(), rgb_of(img.as_raw()))
+                    .ok_or(RenderError::NonFinite("frame size"))
+            }
+        }
     }
 
     /// What the sensor is exposed to now: the sub-frames of [`Self::frame`], before the

@@ -31,10 +31,12 @@ use image::RgbaImage;
 use rayon::prelude::*;
 
 pub mod noise;
+mod rgb;
 
 use noise::NoiseField;
 
 pub use crate::config::CameraEffects;
+pub use rgb::{rgb_of, rgb_of_into};
 
 use super::error::RenderError;
 
@@ -198,40 +200,13 @@ impl EffectsProcessor {
         seed: u64,
         region: Option<&[PixelRect]>,
     ) -> Result<(RgbaImage, bool), RenderError> {
-        let first = subframes
-            .first()
-            .ok_or(RenderError::NonFinite("frame list (empty)"))?;
-        let (w, h) = first.dimensions();
-        if (w, h) != (camera.width_px, camera.height_px)
-            || subframes.iter().any(|f| f.dimensions() != (w, h))
-        {
-            return Err(RenderError::SizeMismatch {
-                camera_w: camera.width_px,
-                camera_h: camera.height_px,
-                target_w: w,
-                target_h: h,
-            });
-        }
+        let (first, w, h) = first_of(subframes, camera)?;
         let distorted = !camera.distortion.is_none();
         if subframes.len() == 1 && !distorted && effects.is_identity() {
             return Ok((first.clone(), false));
         }
         let pixels = w as usize * h as usize;
-        if 3 * pixels > u32::MAX as usize + 1 {
-            return Err(RenderError::NonFinite(
-                "frame size (over 2^32 noise samples)",
-            ));
-        }
-        let scale = (effects.exposure * effects.gain) as f32;
-        let noise = if effects.pixel_sigma > 0.0 {
-            let sigma = effects.pixel_sigma as f32;
-            if !sigma.is_finite() {
-                return Err(RenderError::NonFinite("pixel noise σ"));
-            }
-            Some((NoiseField::new(seed), sigma))
-        } else {
-            None
-        };
+        let (scale, noise) = finish_params(pixels, effects, seed)?;
         // One sub-frame, no lens and no defocus: exposure·gain, noise and rounding in one
         // pass over the bytes (the same f32 operations, in the same order, as below).
         let defocus = effects.defocus_sigma_px > 0.0;
@@ -281,6 +256,53 @@ impl EffectsProcessor {
         }
         Ok((out, false))
     }
+}
+
+/// The first of `subframes` and its size, which every sub-frame and the camera's image
+/// must have.
+fn first_of<'a>(
+    subframes: &'a [RgbaImage],
+    camera: &Camera,
+) -> Result<(&'a RgbaImage, u32, u32), RenderError> {
+    let first = subframes
+        .first()
+        .ok_or(RenderError::NonFinite("frame list (empty)"))?;
+    let (w, h) = first.dimensions();
+    if (w, h) != (camera.width_px, camera.height_px)
+        || subframes.iter().any(|f| f.dimensions() != (w, h))
+    {
+        return Err(RenderError::SizeMismatch {
+            camera_w: camera.width_px,
+            camera_h: camera.height_px,
+            target_w: w,
+            target_h: h,
+        });
+    }
+    Ok((first, w, h))
+}
+
+/// The 8-bit finish's exposure·gain and noise (its field and σ) for a frame of `pixels`.
+fn finish_params(
+    pixels: usize,
+    effects: &CameraEffects,
+    seed: u64,
+) -> Result<(f32, Option<(NoiseField, f32)>), RenderError> {
+    if 3 * pixels > u32::MAX as usize + 1 {
+        return Err(RenderError::NonFinite(
+            "frame size (over 2^32 noise samples)",
+        ));
+    }
+    let scale = (effects.exposure * effects.gain) as f32;
+    let noise = if effects.pixel_sigma > 0.0 {
+        let sigma = effects.pixel_sigma as f32;
+        if !sigma.is_finite() {
+            return Err(RenderError::NonFinite("pixel noise σ"));
+        }
+        Some((NoiseField::new(seed), sigma))
+    } else {
+        None
+    };
+    Ok((scale, noise))
 }
 
 /// Whether [`EffectsProcessor::apply_owned_in`] given a region computes that region's

@@ -66,7 +66,7 @@ pub use bop::{SYMMETRY_X180, cam_dist_opencv, cam_k_opencv, frame_labels_json, g
 pub use coco::{FLIP_PAIRS, KPT_OKS_SIGMAS, coco_rle, coco_rle_within};
 pub use domain::{DomainRandomization, MAX_DISTRACTORS};
 pub use generate::{LabelPasses, frame_label_passes, frame_label_passes_cropped, generate};
-pub use images::{encode_png, write_image_atomic, write_png_atomic};
+pub use images::{encode_png, encode_rgb_png, write_image_atomic, write_png_atomic};
 pub use labels::{
     DEPTH_SCALE, FrameLabels, depth_image, label_frame, tire_ids, tire_ids_cropped, tire_ids_in,
 };

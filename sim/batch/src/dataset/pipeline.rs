@@ -13,14 +13,14 @@ use std::time::Instant;
 use controller::gear::GearPose;
 use controller::vision::PixelRect;
 use glam::DMat3;
-use image::RgbaImage;
+use image::{RgbImage, RgbaImage};
 use serde_json::Value;
 
 use super::domain::draw_frame;
 use super::images::encode_grey_png;
 use super::manifest::frame_paths;
 use super::{
-    DatasetError, DatasetOptions, LABEL_LINES, depth_image, encode_png, frame_labels_json,
+    DatasetError, DatasetOptions, LABEL_LINES, depth_image, encode_rgb_png, frame_labels_json,
     label_frame, tire_ids_cropped, write_atomic, write_err,
 };
 use crate::frames::{FrameSource, ViewKind};
@@ -36,7 +36,8 @@ pub(super) const RENDER_THREADS: usize = 2;
 /// passes and solids, and what was drawn. The worker labels, encodes and writes it.
 struct RenderedFrame {
     k: u32,
-    rgb: RgbaImage,
+    /// The colour frame as its file holds it (RGB).
+    rgb: RgbImage,
     /// The label passes inside `pass_rect` alone (see
     /// [`FrameSource::label_passes_cropped`]; the whole passes through a lens
     /// distortion).
@@ -80,7 +81,7 @@ impl StageTimes {
 
 /// A frame's images as the files hold them.
 struct FrameImages {
-    rgb: RgbaImage,
+    rgb: RgbImage,
     depth: Vec<u16>,
     unoccluded: Vec<Option<u8>>,
     visible: Vec<Option<u8>>,
@@ -113,7 +114,7 @@ impl FrameImages {
             m
         };
         Ok([
-            encode_png(&self.rgb)?,
+            encode_rgb_png(&self.rgb)?,
             encode_grey_png(depth, w, h, image::ExtendedColorType::L16)?,
             encode_grey_png(&mask(&self.unoccluded), w, h, image::ExtendedColorType::L8)?,
             encode_grey_png(&mask(&self.visible), w, h, image::ExtendedColorType::L8)?,
@@ -345,7 +346,7 @@ pub(super) fn make_frames(
                         let mut effects = base_effects;
                         effects.pixel_sigma += d.pixel_sigma;
                         source.set_effects(effects);
-                        let rgb = source.frame(&tb, d.noise_seed)?;
+                        let rgb = source.frame_rgb(&tb, d.noise_seed)?;
                         let solids = source.solids(&tb, &view)?;
                         let region = tire_region(&solids, &view.intrinsics, NEAR_MM);
                         // Cropped to the region without a lens distortion; through one,
