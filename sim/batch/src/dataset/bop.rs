@@ -156,28 +156,19 @@ pub(super) fn write_labels(
             annotations.push(v["coco_annotation"].clone());
         }
     }
-    write_json(
-        &scene_dir.join("scene_camera.json"),
-        &Value::Object(scene_camera),
-    )?;
-    write_json(&scene_dir.join("scene_gt.json"), &Value::Object(scene_gt))?;
-    write_json(
-        &scene_dir.join("scene_gt_info.json"),
-        &Value::Object(gt_info),
-    )?;
     let info = json!({
         "description": format!("docksim synthetic frames of scene `{}`", scene.name),
         "version": env!("CARGO_PKG_VERSION"),
     });
-    let mut coco = json!({
+    let coco = json!({
         "info": info,
         "images": images,
         "annotations": annotations,
         "categories": [coco_category()],
     });
-    write_json(&out.join("coco_keypoints.json"), &coco)?;
     // BOP's per-scene COCO file: the same annotations, image paths relative to the scene.
-    if let Some(imgs) = coco["images"].as_array_mut() {
+    let mut scene_coco = coco.clone();
+    if let Some(imgs) = scene_coco["images"].as_array_mut() {
         let prefix = format!("{split}/000000/");
         for img in imgs {
             if let Some(name) = img["file_name"].as_str() {
@@ -185,7 +176,35 @@ pub(super) fn write_labels(
             }
         }
     }
-    write_json(&scene_dir.join("scene_gt_coco.json"), &coco)
+    let files = [
+        (
+            scene_dir.join("scene_camera.json"),
+            Value::Object(scene_camera),
+        ),
+        (scene_dir.join("scene_gt.json"), Value::Object(scene_gt)),
+        (scene_dir.join("scene_gt_info.json"), Value::Object(gt_info)),
+        (out.join("coco_keypoints.json"), coco),
+        (scene_dir.join("scene_gt_coco.json"), scene_coco),
+    ];
+    // The dataset's last step, after every frame: the files serialized and written side by
+    // side, a thread each (the two COCO files, a few MB each, are most of it); the first
+    // error in this order is the one reported.
+    std::thread::scope(|s| {
+        let writing: Vec<_> = files
+            .iter()
+            .map(|(path, v)| s.spawn(move || write_json(path, v)))
+            .collect();
+        let mut first = Ok(());
+        for w in writing {
+            let done = w
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            if first.is_ok() {
+                first = done;
+            }
+        }
+        first
+    })
 }
 
 /// The gear's four tires as one watertight mesh in the gear frame (mm): per tire, two
@@ -268,12 +287,7 @@ pub(super) fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError
         lo = lo.min(*p);
         hi = hi.max(*p);
     }
-    let mut diameter = 0.0f64;
-    for (i, a) in verts.iter().enumerate() {
-        for b in &verts[i + 1..] {
-            diameter = diameter.max(a.distance(*b));
-        }
-    }
+    let diameter = diameter(&verts);
     let size = hi - lo;
     let info = json!({ GEAR_OBJ_ID.to_string(): {
         "diameter": diameter,
@@ -282,6 +296,27 @@ pub(super) fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError
         "symmetries_discrete": [SYMMETRY_X180],
     }});
     write_json(&out.join("models").join("models_info.json"), &info)
+}
+
+/// The largest distance between two of `points` (0 for fewer than two): the largest
+/// squared distance's root, which is the same number (the root is monotonic and correctly
+/// rounded), taken over four independent maxima (a max rounds nothing) so that the loop
+/// is not one chain of roots and maxima: 0.7 ms for the gear model's 1 032 vertices,
+/// against 111 ms for a root per pair.
+fn diameter(points: &[DVec3]) -> f64 {
+    let mut far = [0.0f64; 4];
+    for (i, a) in points.iter().enumerate() {
+        let mut quads = points[i + 1..].chunks_exact(4);
+        for q in &mut quads {
+            for (m, b) in far.iter_mut().zip(q) {
+                *m = m.max(a.distance_squared(*b));
+            }
+        }
+        for b in quads.remainder() {
+            far[0] = far[0].max(a.distance_squared(*b));
+        }
+    }
+    far.iter().fold(0.0f64, |m, &d| m.max(d)).sqrt()
 }
 
 /// `DIR/camera.json` (BOP's dataset-level camera, plus `cam_dist`) and
@@ -323,4 +358,44 @@ pub(super) fn write_dataset_files(
         "cam_dist_order": ["k1", "k2", "p1", "p2", "k3"],
     });
     write_json(&opts.out.join("dataset_info.json"), &info)
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::DVec3;
+    use proptest::prelude::*;
+
+    use super::{diameter, gear_model_mesh};
+
+    /// The largest distance of each pair, one root a pair.
+    fn diameter_pairwise(points: &[DVec3]) -> f64 {
+        let mut d = 0.0f64;
+        for (i, a) in points.iter().enumerate() {
+            for b in &points[i + 1..] {
+                d = d.max(a.distance(*b));
+            }
+        }
+        d
+    }
+
+    proptest! {
+        #[test]
+        fn diameter_is_the_largest_pairwise_distance(
+            points in proptest::collection::vec(
+                (-1e3..1e3f64, -1e3..1e3f64, -1e3..1e3f64).prop_map(|(x, y, z)| DVec3::new(x, y, z)),
+                0..40,
+            )
+        ) {
+            prop_assert_eq!(diameter(&points).to_bits(), diameter_pairwise(&points).to_bits());
+        }
+    }
+
+    #[test]
+    fn the_gear_models_diameter_is_its_largest_pairwise_distance() {
+        let gear = controller::gear::GearGeometry::default();
+        let (verts, _, _) = gear_model_mesh(&gear, crate::render::gear::TIRE_SEGMENTS);
+        let d = diameter(&verts);
+        assert_eq!(d.to_bits(), diameter_pairwise(&verts).to_bits());
+        assert!(d > 0.0);
+    }
 }
