@@ -36,7 +36,7 @@ mod rgb;
 use noise::NoiseField;
 
 pub use crate::config::CameraEffects;
-pub use rgb::{rgb_of, rgb_of_into};
+pub use rgb::rgb_of;
 
 use super::error::RenderError;
 

@@ -156,19 +156,28 @@ pub(super) fn write_labels(
             annotations.push(v["coco_annotation"].clone());
         }
     }
+    write_json(
+        &scene_dir.join("scene_camera.json"),
+        &Value::Object(scene_camera),
+    )?;
+    write_json(&scene_dir.join("scene_gt.json"), &Value::Object(scene_gt))?;
+    write_json(
+        &scene_dir.join("scene_gt_info.json"),
+        &Value::Object(gt_info),
+    )?;
     let info = json!({
         "description": format!("docksim synthetic frames of scene `{}`", scene.name),
         "version": env!("CARGO_PKG_VERSION"),
     });
-    let coco = json!({
+    let mut coco = json!({
         "info": info,
         "images": images,
         "annotations": annotations,
         "categories": [coco_category()],
     });
+    write_json(&out.join("coco_keypoints.json"), &coco)?;
     // BOP's per-scene COCO file: the same annotations, image paths relative to the scene.
-    let mut scene_coco = coco.clone();
-    if let Some(imgs) = scene_coco["images"].as_array_mut() {
+    if let Some(imgs) = coco["images"].as_array_mut() {
         let prefix = format!("{split}/000000/");
         for img in imgs {
             if let Some(name) = img["file_name"].as_str() {
@@ -176,35 +185,7 @@ pub(super) fn write_labels(
             }
         }
     }
-    let files = [
-        (
-            scene_dir.join("scene_camera.json"),
-            Value::Object(scene_camera),
-        ),
-        (scene_dir.join("scene_gt.json"), Value::Object(scene_gt)),
-        (scene_dir.join("scene_gt_info.json"), Value::Object(gt_info)),
-        (out.join("coco_keypoints.json"), coco),
-        (scene_dir.join("scene_gt_coco.json"), scene_coco),
-    ];
-    // The dataset's last step, after every frame: the files serialized and written side by
-    // side, a thread each (the two COCO files, a few MB each, are most of it); the first
-    // error in this order is the one reported.
-    std::thread::scope(|s| {
-        let writing: Vec<_> = files
-            .iter()
-            .map(|(path, v)| s.spawn(move || write_json(path, v)))
-            .collect();
-        let mut first = Ok(());
-        for w in writing {
-            let done = w
-                .join()
-                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-            if first.is_ok() {
-                first = done;
-            }
-        }
-        first
-    })
+    write_json(&scene_dir.join("scene_gt_coco.json"), &coco)
 }
 
 /// The gear's four tires as one watertight mesh in the gear frame (mm): per tire, two
@@ -301,8 +282,8 @@ pub(super) fn write_models(scene: &Scene, out: &Path) -> Result<(), DatasetError
 /// The largest distance between two of `points` (0 for fewer than two): the largest
 /// squared distance's root, which is the same number (the root is monotonic and correctly
 /// rounded), taken over four independent maxima (a max rounds nothing) so that the loop
-/// is not one chain of roots and maxima: 0.7 ms for the gear model's 1 032 vertices,
-/// against 111 ms for a root per pair.
+/// is not one chain of roots and maxima: 0.6-3 ms for the gear model's 1 032 vertices in
+/// `docksim dataset`, against 61-115 ms for a root per pair.
 fn diameter(points: &[DVec3]) -> f64 {
     let mut far = [0.0f64; 4];
     for (i, a) in points.iter().enumerate() {

@@ -25,7 +25,7 @@ pub fn rgb_of(rgba: &[u8]) -> Vec<u8> {
 }
 
 /// [`rgb_of`] into `rgb`: its pixels from the first of `rgba`'s, as many as both hold.
-pub fn rgb_of_into(rgba: &[u8], rgb: &mut [u8]) {
+fn rgb_of_into(rgba: &[u8], rgb: &mut [u8]) {
     let n = (rgba.len() / 4).min(rgb.len() / 3);
     let rgb = &mut rgb[..3 * n];
     // Four pixels at a time by one byte shuffle (SSSE3), each group's 16-byte store
