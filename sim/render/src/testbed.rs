@@ -374,7 +374,7 @@ impl Renderer {
             let rot = DMat3::from_quat((w_inv * q.as_dquat()).normalize());
             let origin = nav_from_world_mm(p.as_dvec3() * 1000.0);
             let shape = collider.shape();
-            let (mesh, scale) = if let Some(c) = shape.as_cylinder() {
+            let (mesh, scale) = if let Some(c) = docksim_world::cylinder::cylinder_of(shape) {
                 let n = if matches!(info.role, ColliderRole::Tire(_)) {
                     TIRE_SEGMENTS
                 } else {

@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod contacts;
+pub mod cylinder;
 pub mod gear_parts;
 pub mod mount;
 pub mod rig;

@@ -122,10 +122,10 @@
 
 use glam::{DQuat, DVec3, Quat, Vec3};
 use rapier3d::prelude::{
-    ColliderBuilder, ColliderHandle, ColliderSet, GenericJointBuilder, Group, ImpulseJointHandle,
-    ImpulseJointSet, IntegrationParameters, InteractionGroups, InteractionTestMode, JointAxesMask,
-    JointAxis, MassProperties, MotorModel, PhysicsWorld, Pose, PrismaticJointBuilder,
-    RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SphericalJointBuilder,
+    ColliderHandle, ColliderSet, GenericJointBuilder, Group, ImpulseJointHandle, ImpulseJointSet,
+    IntegrationParameters, InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis,
+    MassProperties, MotorModel, PhysicsWorld, Pose, PrismaticJointBuilder, RigidBodyBuilder,
+    RigidBodyHandle, RigidBodySet, SphericalJointBuilder,
 };
 
 use super::stewart::{
@@ -239,7 +239,7 @@ impl StewartRig {
         // A disc collider of `radius_mm`, `thickness_mm` whose axis is the body's z,
         // centred at `z_mm` on it.
         let disc = |radius_mm: f64, thickness_mm: f64, z_mm: f64| {
-            ColliderBuilder::cylinder(
+            crate::cylinder::cylinder_collider(
                 (thickness_mm / 2.0 / MM_PER_M) as f32,
                 (radius_mm / MM_PER_M) as f32,
             )

@@ -361,7 +361,7 @@ impl Testbed {
         let r_tire = gear.tire_radius_mm;
         let tires: [ColliderHandle; 4] = std::array::from_fn(|i| {
             let centre = gear.tire_centres()[i] + drop;
-            let c = ColliderBuilder::cylinder(
+            let c = crate::cylinder::cylinder_collider(
                 (gear.tire_width_mm / 2.0 / MM_PER_M) as f32,
                 (r_tire / MM_PER_M) as f32,
             )
@@ -406,7 +406,7 @@ impl Testbed {
                     half_length_mm,
                     along_y,
                 } => (
-                    ColliderBuilder::cylinder(
+                    crate::cylinder::cylinder_collider(
                         (half_length_mm / MM_PER_M) as f32,
                         (radius_mm / MM_PER_M) as f32,
                     ),
