@@ -102,8 +102,11 @@ const CENTRAL_K_HI: u32 = ((1 << 23) + CENTRAL_D - 1) / 2;
 /// `CENTRAL_K_LO << 9 ..= CENTRAL_K_HI << 9 | 511`).
 #[inline(always)]
 fn is_tail(h: u32) -> bool {
-    h.wrapping_sub(CENTRAL_K_LO << 9) > ((CENTRAL_K_HI - CENTRAL_K_LO) << 9 | 511)
+    h.wrapping_sub(CENTRAL_K_LO << 9) > TAIL_RANGE
 }
+
+/// The central h less the lowest of them: `0..=TAIL_RANGE` ([`is_tail`]).
+const TAIL_RANGE: u32 = (CENTRAL_K_HI - CENTRAL_K_LO) << 9 | 511;
 
 /// Wichura's central rational at p = (2k + 1)/2^24, k = h >> 9 (meaningful when `h` is
 /// not a tail sample): q = p − ½ exactly, r = 0.180625 − q², every coefficient positive
@@ -124,7 +127,9 @@ fn tail(h: u32) -> f32 {
     // The lower tail's h, or the upper tail's mirror image !h (1 − p = (2·!h + 1)/2^33).
     let upper = h >= 1 << 31;
     let t = if upper { !h } else { h };
-    let p = (u64::from(t) * 2 + 1) as f32 * (1.0 / 8_589_934_592.0);
+    // 2t + 1 < 2^30 for every tail sample (`TAIL_T_MAX`): an i32, converted as exactly
+    // as a wider integer would be, and in a vector lane.
+    let p = (t * 2 + 1) as i32 as f32 * (1.0 / 8_589_934_592.0);
     let r = (-ln(p)).sqrt() - 1.6;
     let num = ((0.170_238_21 * r + 1.306_728_5) * r + 2.756_815_4) * r + 1.423_437_3;
     let den = (0.120_211_33 * r + 0.737_001_64) * r + 1.0;
@@ -132,11 +137,87 @@ fn tail(h: u32) -> f32 {
     if upper { z } else { -z }
 }
 
+/// The largest t = min(h, !h) of a tail sample: the lower tail's h lie below the central
+/// range. 2t + 1 is then below 2^30, so [`tail`] converts it as an i32.
+const TAIL_T_MAX: u32 = (CENTRAL_K_LO << 9) - 1;
+const _: () = assert!(TAIL_T_MAX < 1 << 29);
+
 /// The standard normal value of 32 uniform bits.
 #[inline(always)]
 fn normal_from_bits(h: u32) -> f32 {
     if is_tail(h) { tail(h) } else { central(h) }
 }
+
+/// `tails[..n]` = the indices of `h`'s tail samples ([`is_tail`]), in order, and
+/// `th[..n]` their bits; returns n. Both hold 8 more entries than `h` has samples (the
+/// vector path stores 8 at a time).
+#[inline]
+fn tail_indices(h: &[u32], tails: &mut [u32; BLOCK + 8], th: &mut [u32; BLOCK + 8]) -> usize {
+    debug_assert!(h.len() <= BLOCK);
+    let mut n = 0;
+    // Eight samples at a time (AVX2): their tail tests as a mask, and the indices and bits
+    // of the tails among them packed to the front by one permutation from a table of the
+    // 256 masks, stored whole at `n` (the entries past the tails are overwritten next).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    let done = {
+        use safe_arch::{
+            add_i32_m256i, bitxor_m256i, cast_to_m256_from_m256i, cmp_gt_mask_i32_m256i, m256i,
+            move_mask_m256, shuffle_av_i32_all_m256i, sub_i32_m256i,
+        };
+        // is_tail's unsigned comparison as a signed one: both sides' top bit flipped.
+        let lo = m256i::from([(CENTRAL_K_LO << 9) as i32; 8]);
+        let flip = m256i::from([i32::MIN; 8]);
+        let range = m256i::from([(TAIL_RANGE ^ 1 << 31) as i32; 8]);
+        let eight = m256i::from([8; 8]);
+        let mut index = m256i::from([0, 1, 2, 3, 4, 5, 6, 7]);
+        let (groups, _) = h.as_chunks::<8>();
+        for g in groups {
+            let v = m256i::from(g.map(|x| x as i32));
+            let tail = cmp_gt_mask_i32_m256i(bitxor_m256i(sub_i32_m256i(v, lo), flip), range);
+            let mask = move_mask_m256(cast_to_m256_from_m256i(tail)) as usize & 0xff;
+            let order = m256i::from(PACK[mask]);
+            if let Some(dst) = tails[n..].first_chunk_mut::<8>() {
+                *dst = <[i32; 8]>::from(shuffle_av_i32_all_m256i(index, order)).map(|x| x as u32);
+            }
+            if let Some(dst) = th[n..].first_chunk_mut::<8>() {
+                *dst = <[i32; 8]>::from(shuffle_av_i32_all_m256i(v, order)).map(|x| x as u32);
+            }
+            n += mask.count_ones() as usize;
+            index = add_i32_m256i(index, eight);
+        }
+        8 * groups.len()
+    };
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    let done = 0;
+    // The rest branch-free: always write, count only tails (the count never passes the
+    // index written, so the mask changes nothing; it spares the bounds check).
+    for (i, &hv) in h.iter().enumerate().skip(done) {
+        tails[n & (BLOCK - 1)] = i as u32;
+        th[n & (BLOCK - 1)] = hv;
+        n += usize::from(is_tail(hv));
+    }
+    n
+}
+
+/// `PACK[m]`: the lanes whose bit is set in `m`, in order, then the others (any order).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+const PACK: [[i32; 8]; 256] = {
+    let mut table = [[0i32; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let mut k = 0;
+        let mut lane = 0i32;
+        while lane < 8 {
+            if m >> lane & 1 == 1 {
+                table[m][k] = lane;
+                k += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    table
+};
 
 /// Samples drawn together by [`NoiseField::fill`].
 const BLOCK: usize = 1024;
@@ -148,8 +229,8 @@ const BLOCK: usize = 1024;
 pub struct NoiseScratch {
     pairs: [u64; BLOCK / 2],
     h: [u32; BLOCK],
-    tails: [u16; BLOCK],
-    th: [u32; BLOCK],
+    tails: [u32; BLOCK + 8],
+    th: [u32; BLOCK + 8],
     tz: [f32; BLOCK],
 }
 
@@ -158,8 +239,8 @@ impl Default for NoiseScratch {
         Self {
             pairs: [0; BLOCK / 2],
             h: [0; BLOCK],
-            tails: [0; BLOCK],
-            th: [0; BLOCK],
+            tails: [0; BLOCK + 8],
+            th: [0; BLOCK + 8],
             tz: [0.0; BLOCK],
         }
     }
@@ -207,7 +288,7 @@ impl NoiseField {
     }
 
     /// [`Self::fill`] with the caller's working memory, kept from call to call: a call
-    /// then zeroes none (18 kB, as much memory as 4 600 samples fill).
+    /// then zeroes none (20 kB, as much memory as 5 100 samples fill).
     pub fn fill_with(&self, first: u32, out: &mut [f32], scratch: &mut NoiseScratch) {
         let mut out = out;
         let mut first = first;
@@ -240,27 +321,17 @@ impl NoiseField {
             if block.len() % 2 == 1 {
                 h[block.len() - 1] = pairs[block.len() / 2] as u32;
             }
-            // The tail samples' indices, branch-free: always write, count only tails (the
-            // count never passes the index written, so the mask changes nothing; it spares
-            // the bounds check).
-            let mut n_tails = 0;
-            for (i, &hv) in h.iter().enumerate() {
-                tails[n_tails & (BLOCK - 1)] = i as u16;
-                n_tails += usize::from(is_tail(hv));
-            }
+            let n_tails = tail_indices(h, tails, th);
             for (z, &hv) in block.iter_mut().zip(h.iter()) {
                 *z = central(hv);
             }
-            // The tails (15 % of samples), gathered, computed in one vectorised loop and
+            // The tails (15 % of samples), packed, computed in one vectorised loop and
             // put back.
-            for (d, &t) in th.iter_mut().zip(&tails[..n_tails]) {
-                *d = h[usize::from(t)];
-            }
             for (z, &hv) in tz[..n_tails].iter_mut().zip(&th[..n_tails]) {
                 *z = tail(hv);
             }
             for (&t, &z) in tails[..n_tails].iter().zip(&tz[..n_tails]) {
-                block[usize::from(t)] = z;
+                block[t as usize] = z;
             }
         }
     }
@@ -429,6 +500,50 @@ mod tests {
         f.fill(3, &mut v);
         for (j, &z) in v.iter().enumerate().step_by(7) {
             assert_eq!(z, f.at(3 + j as u32), "sample {}", 3 + j);
+        }
+    }
+
+    #[test]
+    fn tail_indices_are_the_tail_samples_in_order() {
+        // Blocks of every length up to 40 and whole blocks, of the bits at both edges of
+        // the central range, the wrap and the extremes, and of hashes.
+        let lo = CENTRAL_K_LO << 9;
+        let hi = CENTRAL_K_HI << 9 | 511;
+        let edges = [
+            0,
+            1,
+            lo - 1,
+            lo,
+            lo + 1,
+            hi - 1,
+            hi,
+            hi + 1,
+            1 << 31,
+            u32::MAX,
+        ];
+        let f = NoiseField::new(5);
+        let mut tails = [0; BLOCK + 8];
+        let mut th = [0; BLOCK + 8];
+        for len in (0..=40).chain([BLOCK - 1, BLOCK]) {
+            for round in 0..50u32 {
+                let h: Vec<u32> = (0..len as u32)
+                    .map(|i| {
+                        let b = f.bits(round * 5_000 + i);
+                        if b.is_multiple_of(3) {
+                            edges[b as usize % edges.len()]
+                        } else {
+                            b
+                        }
+                    })
+                    .collect();
+                let n = tail_indices(&h, &mut tails, &mut th);
+                let want: Vec<u32> = (0..len as u32)
+                    .filter(|&i| is_tail(h[i as usize]))
+                    .collect();
+                assert_eq!(&tails[..n], &want[..], "length {len}, round {round}");
+                let bits: Vec<u32> = want.iter().map(|&i| h[i as usize]).collect();
+                assert_eq!(&th[..n], &bits[..], "length {len}, round {round}");
+            }
         }
     }
 
