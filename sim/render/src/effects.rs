@@ -340,58 +340,36 @@ fn add_noise(rgb: &mut [[f32; 3]], field: NoiseField, sigma: f32) {
     }
 }
 
-/// Scratch per thread of [`finish_run`]: a chunk's samples and what each byte gets added.
-type FinishScratch = (Vec<f32>, Vec<f32>, Box<noise::NoiseScratch>);
+/// Scratch per thread of [`finish_run`]: [`rgb::finish_rgb_run`]'s and a chunk's finished
+/// RGB bytes.
+type FinishScratch = (rgb::RgbScratch, Vec<u8>);
 
 fn finish_scratch() -> FinishScratch {
-    (
-        vec![0.0; 3 * CHUNK_PX],
-        vec![0.0; 4 * CHUNK_PX],
-        Box::default(),
-    )
+    (rgb::rgb_scratch(), vec![0; 3 * CHUNK_PX])
 }
 
 /// Pixels `first_px..` (row-major index in the frame) of the finished frame into `o`, from
-/// the same pixels `s` of the sub-frame: `to_u8(f32(byte) · scale + σ·z(3i + c))`, alpha
-/// 255 (`f32(alpha) · 0 + 255`), in chunks of at most [`CHUNK_PX`] whose noise is spread to
-/// the RGBA layout so that one branch-free loop over the bytes vectorises. A pixel's value
+/// the same pixels `s` of the sub-frame: `to_u8(f32(byte) · scale + σ·z(3i + c))` for the
+/// colour channels, alpha 255 (what `to_u8(f32(alpha) · 0 + 255)` is), in chunks of at
+/// most [`CHUNK_PX`]: the colour channels finished as RGB bytes in one branch-free loop
+/// ([`rgb::finish_rgb_run`], the same operations), then spread to RGBA. A pixel's value
 /// depends on its index alone, not on where a run starts.
 fn finish_run(
-    (z, add, scratch): &mut FinishScratch,
+    (sc, t): &mut FinishScratch,
     o: &mut [u8],
     s: &[u8],
     first_px: usize,
     scale: f32,
     noise: Option<(NoiseField, f32)>,
 ) {
-    let gains = [scale, scale, scale, 0.0];
     for (k, (o, s)) in o
         .chunks_mut(4 * CHUNK_PX)
         .zip(s.chunks(4 * CHUNK_PX))
         .enumerate()
     {
-        let px = s.len() / 4;
-        let add = &mut add[..4 * px];
-        if let Some((field, sigma)) = noise {
-            let z = &mut z[..3 * px];
-            field.fill_with(noise::sample_index(first_px + k * CHUNK_PX, 0), z, scratch);
-            for (a, z) in add.chunks_exact_mut(4).zip(z.chunks_exact(3)) {
-                a.copy_from_slice(&[sigma * z[0], sigma * z[1], sigma * z[2], 255.0]);
-            }
-        } else {
-            for a in add.chunks_exact_mut(4) {
-                a.copy_from_slice(&[0.0, 0.0, 0.0, 255.0]);
-            }
-        }
-        for ((o, s), a) in o
-            .chunks_exact_mut(4)
-            .zip(s.chunks_exact(4))
-            .zip(add.chunks_exact(4))
-        {
-            for c in 0..4 {
-                o[c] = to_u8(f32::from(s[c]) * gains[c] + a[c]);
-            }
-        }
+        let t = &mut t[..s.len() / 4 * 3];
+        rgb::finish_rgb_run(sc, t, s, first_px + k * CHUNK_PX, scale, noise);
+        rgb::rgba_of_rgb_into(t, o);
     }
 }
 

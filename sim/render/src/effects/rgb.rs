@@ -61,6 +61,53 @@ fn rgb_of_into(rgba: &[u8], rgb: &mut [u8]) {
     }
 }
 
+/// RGB bytes `rgb` as RGBA pixels into `rgba`, alpha 255: as many pixels as both hold.
+pub(super) fn rgba_of_rgb_into(rgb: &[u8], rgba: &mut [u8]) {
+    let n = (rgb.len() / 3).min(rgba.len() / 4);
+    let rgba = &mut rgba[..4 * n];
+    // Four pixels at a time by one byte shuffle (SSSE3) and an OR of the alpha: the groups
+    // whose 16-byte load ends inside `rgb`, the rest one pixel at a time.
+    #[cfg(all(target_arch = "x86_64", target_feature = "ssse3"))]
+    let done = {
+        use safe_arch::{
+            bitor_m128i, load_unaligned_m128i, m128i, shuffle_av_i8z_all_m128i,
+            store_unaligned_m128i,
+        };
+        // Byte k of the result is source byte order[k] (0x80: zero, then the alpha).
+        let order = m128i::from([
+            0u8, 1, 2, 0x80, 3, 4, 5, 0x80, 6, 7, 8, 0x80, 9, 10, 11, 0x80,
+        ]);
+        let alpha = m128i::from([0u8, 0, 0, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 0, 0, 255]);
+        let groups = if 3 * n >= 16 {
+            (3 * n - 16) / 12 + 1
+        } else {
+            0
+        }
+        .min(n / 4);
+        for (g, dst) in rgba
+            .as_chunks_mut::<16>()
+            .0
+            .iter_mut()
+            .take(groups)
+            .enumerate()
+        {
+            if let Some(src) = rgb[12 * g..].first_chunk::<16>() {
+                let v = shuffle_av_i8z_all_m128i(load_unaligned_m128i(src), order);
+                store_unaligned_m128i(dst, bitor_m128i(v, alpha));
+            }
+        }
+        groups
+    };
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "ssse3")))]
+    let done = 0;
+    for (o, p) in rgba[16 * done..]
+        .chunks_exact_mut(4)
+        .zip(rgb[12 * done..].chunks_exact(3))
+    {
+        o.copy_from_slice(&[p[0], p[1], p[2], 255]);
+    }
+}
+
 impl EffectsProcessor {
     /// [`Self::apply_owned`]'s frame as RGB bytes (its alpha dropped): the same values.
     pub fn apply_owned_rgb(
@@ -85,9 +132,9 @@ impl EffectsProcessor {
 
 /// Scratch per thread of [`finish_rgb_run`]: a chunk's samples, its source pixels as RGB
 /// and the noise field's working memory.
-type RgbScratch = (Vec<f32>, Vec<u8>, Box<NoiseScratch>);
+pub(super) type RgbScratch = (Vec<f32>, Vec<u8>, Box<NoiseScratch>);
 
-fn rgb_scratch() -> RgbScratch {
+pub(super) fn rgb_scratch() -> RgbScratch {
     (
         vec![0.0; 3 * CHUNK_PX],
         vec![0; 3 * CHUNK_PX],
@@ -122,7 +169,7 @@ fn finish_rgb(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -> 
 /// from their RGBA source pixels `s`: byte j is `to_u8(f32(its source byte) · scale +
 /// σ·z(3·first_px + j))` (with no noise, `+ 0`), the same f32 operations in the same
 /// order as `super::finish_run`'s for that channel.
-fn finish_rgb_run(
+pub(super) fn finish_rgb_run(
     (z, s3, scratch): &mut RgbScratch,
     o: &mut [u8],
     s: &[u8],
@@ -170,6 +217,23 @@ mod tests {
             rgba in proptest::collection::vec(any::<u8>(), 0..400)
         ) {
             prop_assert_eq!(rgb_of(&rgba), rgb_of_each(&rgba));
+        }
+
+        // Every length, output buffers shorter, as long and longer than the pixels.
+        #[test]
+        fn rgba_of_rgb_adds_an_opaque_alpha_pixel_by_pixel(
+            rgb in proptest::collection::vec(any::<u8>(), 0..400),
+            spare in 0usize..3,
+            short in 0usize..8,
+        ) {
+            let px = rgb.len() / 3;
+            let len = (4 * (px + spare)).saturating_sub(4 * short);
+            let mut rgba = vec![7u8; len];
+            rgba_of_rgb_into(&rgb, &mut rgba);
+            let n = px.min(len / 4);
+            let want: Vec<u8> = rgb.chunks_exact(3).take(n).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+            prop_assert_eq!(&rgba[..4 * n], &want[..]);
+            prop_assert!(rgba[4 * n..].iter().all(|&b| b == 7));
         }
     }
 
