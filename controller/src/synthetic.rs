@@ -40,6 +40,9 @@ impl SyntheticFrame {
         let rot = pose.nav_from_gear();
         let n = self.supersample.max(1);
         let mut coverage = vec![0.0f64; (w * h) as usize];
+        // `Camera::pixel_to_nav_ray`'s rotation, made once (its sine and cosine of the
+        // elevation), not once a ray: the same rays bit for bit.
+        let nav_from_cam = camera.nav_from_cam();
         for centre in gear.tire_centres() {
             let c = pose.to_nav(centre);
             // Bounding box from the rims' projections.
@@ -73,7 +76,7 @@ impl SyntheticFrame {
                                 x as f64 + (sx as f64 + 0.5) / n as f64,
                                 y as f64 + (sy as f64 + 0.5) / n as f64,
                             );
-                            let d = inv * camera.pixel_to_nav_ray(px)?;
+                            let d = inv * (nav_from_cam * camera.pixel_to_cam_ray(px)?);
                             hits += u32::from(hits_cylinder(
                                 o,
                                 d,
