@@ -356,17 +356,20 @@ fn outline_samples(
     let half = 0.5 * gear.tire_width_mm;
     let r = gear.tire_radius_mm;
     let centres = gear.tire_centres();
-    let rim_point = |k: usize, side: usize, angle: f64| -> DVec3 {
-        let (sn, cs) = angle.sin_cos();
+    let on_rim = |k: usize, side: usize, (sn, cs): (f64, f64)| -> DVec3 {
         let y = if side == 0 { -half } else { half };
         centres[k] + DVec3::new(cs * r, y, sn * r)
     };
+    let rim_point = |k: usize, side: usize, angle: f64| on_rim(k, side, angle.sin_cos());
     let step = std::f64::consts::TAU / RIM_POINTS as f64;
+    // The rim points' sines and cosines, once for the eight rims (the same angles).
+    let ring: [(f64, f64); RIM_POINTS] = std::array::from_fn(|i| (i as f64 * step).sin_cos());
     for k in 0..4 {
         s.rim.clear();
         for side in 0..2 {
-            for i in 0..RIM_POINTS {
-                let p = cam_from_gear.point(rim_point(k, side, i as f64 * step));
+            for (i, &sc) in ring.iter().enumerate() {
+                debug_assert_eq!(sc, (i as f64 * step).sin_cos());
+                let p = cam_from_gear.point(on_rim(k, side, sc));
                 s.rim.push(camera.project_cam(p)?);
             }
         }
@@ -406,7 +409,7 @@ fn outline_samples(
                 } else if si == sj && (aj + 1) % RIM_POINTS == ai {
                     rim_point(k, si, (ai as f64 - f) * step)
                 } else {
-                    rim_point(k, si, ai as f64 * step).lerp(rim_point(k, sj, aj as f64 * step), f)
+                    on_rim(k, si, ring[ai]).lerp(on_rim(k, sj, ring[aj]), f)
                 };
                 let px = camera.project_cam(cam_from_gear.point(p_gear))?;
                 if px.x < 2.0 || px.y < 2.0 || px.x > w - 2.0 || px.y > h - 2.0 {

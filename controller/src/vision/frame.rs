@@ -254,10 +254,23 @@ impl<'a> Frame<'a> {
         let w = self.width as usize;
         let c = self.format.channels();
         let row = &self.data[(y * w + x0) * c..(y * w + x1) * c];
+        // Each format's pixels as fixed-size chunks into a sized row: a loop the compiler
+        // vectorises (a chunk size known only at run time kept it one pixel at a time).
+        let n = x1.saturating_sub(x0);
         match self.format {
             PixelFormat::Gray8 => out.extend_from_slice(row),
-            _ => out.extend(row.chunks_exact(c).map(luma)),
+            PixelFormat::Rgb8 => luma_into(row.as_chunks::<3>().0, n, out),
+            PixelFormat::Rgba8 => luma_into(row.as_chunks::<4>().0, n, out),
         }
+    }
+}
+
+/// `out` = the grey levels of the first `n` of `pixels`.
+#[inline(always)]
+fn luma_into<const C: usize>(pixels: &[[u8; C]], n: usize, out: &mut Vec<u8>) {
+    out.resize(n, 0);
+    for (o, p) in out.iter_mut().zip(pixels) {
+        *o = luma(p);
     }
 }
 
