@@ -251,6 +251,70 @@ mod tests {
         assert_eq!(checked, 1_000_000);
     }
 
+    /// The contact manifolds and intersection tests Rapier's narrow phase asks Parry's
+    /// dispatcher for, against the testbed's other shapes (a cuboid, a ball, another
+    /// cylinder), over poses that touch, overlap and miss: the same as the bare
+    /// cylinder's, bit for bit.
+    #[test]
+    fn contacts_are_the_cylinders() {
+        use rapier3d::parry::query::{
+            ContactManifold, DefaultQueryDispatcher, PersistentQueryDispatcher, QueryDispatcher,
+        };
+        use rapier3d::parry::shape::{Ball, Cuboid};
+        let c = Cylinder::new(0.02, 0.05);
+        let others: [Box<dyn Shape>; 4] = [
+            Box::new(Cuboid::new(Vector::new(0.03, 0.01, 0.04))),
+            Box::new(Ball::new(0.01)),
+            Box::new(Cylinder::new(0.03, 0.02)),
+            Box::new(SymmetricCylinder(Cylinder::new(0.03, 0.02))),
+        ];
+        let manifolds = |a: &dyn Shape, b: &dyn Shape, pos12: &Pose| {
+            let mut m: Vec<ContactManifold<(), ()>> = Vec::new();
+            let mut ws = None;
+            DefaultQueryDispatcher
+                .contact_manifolds(pos12, a, b, 0.002, &mut m, &mut ws)
+                .expect("supported");
+            m.iter()
+                .map(|m| {
+                    let pts: Vec<_> = m
+                        .points
+                        .iter()
+                        .map(|p| (p.local_p1, p.local_p2, p.dist))
+                        .collect();
+                    (m.local_n1, m.local_n2, pts)
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut contacts = 0;
+        for i in 0..2000u32 {
+            let f = |k: u32| {
+                ((i.wrapping_mul(2_654_435_761).rotate_left(k) >> 8) as f32 / (1u32 << 24) as f32)
+                    - 0.5
+            };
+            let pos12 = Pose::from_parts(
+                Vector::new(f(1), f(7), f(13)) * 0.15,
+                Rotation::from_scaled_axis(Vector::new(f(3), f(11), f(19)) * 6.0),
+            );
+            for o in &others {
+                let ours = manifolds(&SymmetricCylinder(c), o.as_ref(), &pos12);
+                assert_eq!(ours, manifolds(&c, o.as_ref(), &pos12), "pose {pos12:?}");
+                assert_eq!(
+                    manifolds(o.as_ref(), &SymmetricCylinder(c), &pos12),
+                    manifolds(o.as_ref(), &c, &pos12)
+                );
+                let hit = |a: &dyn Shape| {
+                    DefaultQueryDispatcher
+                        .intersection_test(&pos12, a, o.as_ref())
+                        .map(|h| h.intersecting)
+                };
+                assert_eq!(hit(&SymmetricCylinder(c)), hit(&c));
+                contacts += ours.iter().map(|m| m.2.len()).sum::<usize>();
+            }
+        }
+        // The poses touch and overlap often enough to test something.
+        assert!(contacts > 1000, "{contacts} contact points");
+    }
+
     #[test]
     fn queries_are_the_cylinders() {
         let c = Cylinder::new(0.02, 0.05);
