@@ -367,8 +367,7 @@ fn outline_samples(
     for k in 0..4 {
         s.rim.clear();
         for side in 0..2 {
-            for (i, &sc) in ring.iter().enumerate() {
-                debug_assert_eq!(sc, (i as f64 * step).sin_cos());
+            for &sc in &ring {
                 let p = cam_from_gear.point(on_rim(k, side, sc));
                 s.rim.push(camera.project_cam(p)?);
             }

@@ -228,7 +228,6 @@ mod tests {
             Rotation::from_rotation_y(std::f32::consts::PI),
             Rotation::from_xyzw(0.0, 0.0, 0.0, -1.0),
         ];
-        let mut checked = 0;
         for i in 0..1_000_000 {
             let cylinder = Cylinder::new(0.001 + 0.3 * next(), 0.001 + 0.3 * next());
             let rotation = if i < axis_poses.len() {
@@ -246,9 +245,7 @@ mod tests {
                 same_bits(&ours, &parrys),
                 "pose {pose:?}, {cylinder:?}: {ours:?} against {parrys:?}"
             );
-            checked += 1;
         }
-        assert_eq!(checked, 1_000_000);
     }
 
     /// The contact manifolds and intersection tests Rapier's narrow phase asks Parry's

@@ -78,12 +78,8 @@ pub(super) fn rgba_of_rgb_into(rgb: &[u8], rgba: &mut [u8]) {
             0u8, 1, 2, 0x80, 3, 4, 5, 0x80, 6, 7, 8, 0x80, 9, 10, 11, 0x80,
         ]);
         let alpha = m128i::from([0u8, 0, 0, 255, 0, 0, 0, 255, 0, 0, 0, 255, 0, 0, 0, 255]);
-        let groups = if 3 * n >= 16 {
-            (3 * n - 16) / 12 + 1
-        } else {
-            0
-        }
-        .min(n / 4);
+        // Group g loads bytes 12g..12g + 16: these groups' loads end inside `rgb`.
+        let groups = n.saturating_sub(2) / 4;
         for (g, dst) in rgba
             .as_chunks_mut::<16>()
             .0
