@@ -3,7 +3,8 @@
 //! then the outline fit (`locate`, from scratch); the outline fit alone from a prior 3 mm
 //! and 1° off (`track`, as the closed loop calls it); and a frame whose front and rear
 //! tires overlap (roll 28°), from scratch (cold-start hypotheses) and tracking. The
-//! frames are drawn once by the CPU ray caster (`controller::synthetic`).
+//! frames are drawn once by the CPU ray caster (`controller::synthetic`), which is timed
+//! too (`synthetic_frame_1280x1024`, at the scene check's 2 × 2 rays a pixel).
 //!
 //! `cargo bench -p controller --bench frame_to_pose`
 
@@ -109,5 +110,39 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// The CPU ray caster itself at the scene check's 2 × 2 rays a pixel (`docksim check` and
+/// every batch run's draw draw the start frame with it).
+fn synthetic(c: &mut Criterion) {
+    let (cam, gear) = (Camera::default(), GearGeometry::default());
+    let mut group = c.benchmark_group("synthetic_frame_1280x1024");
+    let f = SyntheticFrame {
+        supersample: 2,
+        ..SyntheticFrame::default()
+    };
+    for (name, pose) in [
+        (
+            "rest",
+            GearPose {
+                position_mm: DVec3::new(400.0, 0.0, -111.2),
+                ..GearPose::default()
+            },
+        ),
+        (
+            "compound",
+            GearPose {
+                position_mm: DVec3::new(415.0, -12.0, -98.0),
+                roll_deg: 4.0,
+                pitch_deg: -6.0,
+                yaw_deg: 8.0,
+            },
+        ),
+    ] {
+        group.bench_function(format!("draw_2x2/{name}"), |b| {
+            b.iter(|| black_box(f.draw(&cam, &gear, black_box(&pose))).is_ok())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench, synthetic);
 criterion_main!(benches);

@@ -42,8 +42,8 @@ pub use shard::{shard_from, shard_from_env};
 pub use stats::{Quantiles, Summary, mcnemar_exact, summary, wilson};
 pub(crate) use worker::read_line;
 pub use worker::{
-    INLINE_LOOPS, INLINE_RASTER, WORKER_COMMAND, WorkerSpec, Workers, inline_raster,
-    serve as serve_worker,
+    INLINE_LOOPS, INLINE_RASTER, MALLOC_TUNABLES, WORKER_COMMAND, WorkerSpec, Workers,
+    inline_raster, serve as serve_worker,
 };
 
 /// Why a batch could not run or merge.

@@ -58,6 +58,20 @@ pub const INLINE_RASTER: (&str, &str) = ("LP_NUM_THREADS", "0");
 /// 109.0). A run is the same whatever the threads (its noise is counter-based).
 pub const INLINE_LOOPS: (&str, &str) = ("RAYON_NUM_THREADS", "1");
 
+/// glibc's malloc settings a worker process (a batch's or a dataset's) gets unless the
+/// user has set `GLIBC_TUNABLES`: a frame's images (5 MB each) come from the heap and stay
+/// there for the next frame, instead of each being mapped fresh and faulted in page by
+/// page (glibc adapts its mmap threshold to the largest block freed, but then trims the
+/// heap after each frame). Measured on 100 randomized dataset frames
+/// (`--occluded-fraction 0.3 --randomize-lighting --randomize-noise`): 74 k page faults
+/// against 331 k, CPU 6.32 s against 6.98, peak memory 192 MB against 190; on a 24-run
+/// z-motion batch, the figures in the README. Other C libraries ignore the variable; the
+/// outputs are the same either way.
+pub const MALLOC_TUNABLES: (&str, &str) = (
+    "GLIBC_TUNABLES",
+    "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456",
+);
+
 /// Whether `workers` worker processes rasterize inline ([`INLINE_RASTER`]): when each
 /// has at most two cores. Measured on two cores, with one and two workers; with more
 /// cores a worker alone keeps llvmpipe's threads.
@@ -180,15 +194,18 @@ pub(crate) struct WorkerProcess {
 impl WorkerProcess {
     /// Starts `exe batch-worker` and sends it `spec`. With `inline_raster` (see
     /// [`inline_raster`]), the worker's llvmpipe and parallel loops run on the worker's
-    /// own thread ([`INLINE_RASTER`], [`INLINE_LOOPS`]) unless the user has set those
-    /// variables.
+    /// own thread ([`INLINE_RASTER`], [`INLINE_LOOPS`]); its malloc keeps the frames'
+    /// memory ([`MALLOC_TUNABLES`]); each unless the user has set that variable.
     pub(crate) fn start(exe: &Path, spec: &str, inline_raster: bool) -> Result<Self, String> {
         let mut command = Command::new(exe);
-        if inline_raster {
-            for (key, value) in [INLINE_RASTER, INLINE_LOOPS] {
-                if std::env::var_os(key).is_none() {
-                    command.env(key, value);
-                }
+        let settings = [
+            (INLINE_RASTER, inline_raster),
+            (INLINE_LOOPS, inline_raster),
+            (MALLOC_TUNABLES, true),
+        ];
+        for ((key, value), wanted) in settings {
+            if wanted && std::env::var_os(key).is_none() {
+                command.env(key, value);
             }
         }
         let mut child = command

@@ -33,7 +33,9 @@ use serde::{Deserialize, Serialize};
 use super::manifest::MAX_LABEL_LINE_BYTES;
 use super::pipeline::{Made, StageTimes, make_frames};
 use super::{DatasetError, DatasetOptions, RENDER_VERSION};
-use crate::batch::{INLINE_LOOPS, INLINE_RASTER, Workers, inline_raster, read_line};
+use crate::batch::{
+    INLINE_LOOPS, INLINE_RASTER, MALLOC_TUNABLES, Workers, inline_raster, read_line,
+};
 use crate::output::LOCK_FILE;
 use crate::scene::Scene;
 
@@ -42,18 +44,6 @@ pub const WORKER_COMMAND: &str = "dataset-worker";
 
 /// Most worker processes of one dataset (each holds a device and a frame pipeline).
 const MAX_JOBS: usize = 8;
-
-/// glibc's malloc settings a worker gets unless the user has set `GLIBC_TUNABLES`: a
-/// frame's images (5 MB each, about 25 MB a frame) come from the heap and stay there for
-/// the next frame, instead of each being mapped fresh and faulted in page by page (glibc
-/// adapts its mmap threshold, but then trims the heap after each frame). Measured on 100
-/// randomized frames (`--occluded-fraction 0.3 --randomize-lighting --randomize-noise`):
-/// 74 k page faults against 331 k, CPU 6.32 s against 6.98, peak memory 192 MB against
-/// 190. Other C libraries ignore the variable; the files are the same either way.
-const MALLOC_TUNABLES: (&str, &str) = (
-    "GLIBC_TUNABLES",
-    "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456",
-);
 
 /// The longest spec line a worker reads: a scene (a few kB) and up to
 /// [`super::MAX_FRAMES`] frame indices.
