@@ -35,11 +35,14 @@ impl SyntheticFrame {
     /// Draws the gear at `pose` as seen by `camera`.
     ///
     /// Each tire's box of pixels is cast a row of rays at a time: the rays' x terms are
-    /// made once a tire, and without lens distortion a row's rays are one loop without
-    /// branches (the compiler vectorises it). Each ray's arithmetic is the same IEEE
-    /// operations in the same order as one ray alone (`Camera::pixel_to_cam_ray`, the two
-    /// rotations, [`hits_cylinder`]), so the frame is the same bit for bit (a test below
-    /// checks it against the ray-by-ray caster).
+    /// made once a tire and their y terms once a row, and without lens distortion a row's
+    /// rays are one loop without branches. Only the boxes' union is covered (not a
+    /// coverage value for every pixel of the frame). Each ray's arithmetic is the same
+    /// IEEE operations in the same order as one ray alone (`Camera::pixel_to_cam_ray`,
+    /// the two rotations, [`hits_cylinder`]), so the frame is the same bit for bit (a
+    /// test below checks it against the ray-by-ray caster). Four rays in AVX lanes were
+    /// no faster on a Zen 2 core (its divider and root take as long a lane), so the loop
+    /// is scalar.
     pub fn draw(&self, camera: &Camera, gear: &GearGeometry, pose: &GearPose) -> Result<RgbaImage> {
         let (w, h) = (camera.width_px, camera.height_px);
         let bg = self.background;
@@ -177,8 +180,7 @@ impl Rays<'_> {
         let pdy = (py - cam.cy_px) / cam.fy_px;
         if cam.distortion.is_none() {
             for (b, &x) in hit.iter_mut().zip(pdx) {
-                let d = self.inv * (self.nav_from_cam * DVec3::new(x, pdy, 1.0).normalize());
-                *b = hits_cylinder_lanes(o, d, cyl.r, cyl.half);
+                *b = hits_cylinder_lanes(o, self.pinhole_ray(x, pdy), cyl.r, cyl.half);
             }
         } else {
             for ((b, &x), &px) in hit.iter_mut().zip(pdx).zip(pxs) {
@@ -186,11 +188,17 @@ impl Rays<'_> {
                     .distortion
                     .undistort(DVec2::new(x, pdy))
                     .ok_or(crate::error::Error::Undistortion { x: px, y: py })?;
-                let d = self.inv * (self.nav_from_cam * DVec3::new(p.x, p.y, 1.0).normalize());
-                *b = hits_cylinder(o, d, cyl.r, cyl.half);
+                *b = hits_cylinder(o, self.pinhole_ray(p.x, p.y), cyl.r, cyl.half);
             }
         }
         Ok(())
+    }
+
+    /// The ray, tire frame, of the pinhole pixel point whose ray terms are (x, y):
+    /// `Camera::pixel_to_cam_ray`'s normalisation, then the two rotations.
+    #[inline(always)]
+    fn pinhole_ray(&self, x: f64, y: f64) -> DVec3 {
+        self.inv * (self.nav_from_cam * DVec3::new(x, y, 1.0).normalize())
     }
 }
 

@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use crate::scene::Scene;
 use docksim_world::mount::{chaser_home_o3, chaser_platform_pose, target_platform_pose};
-use docksim_world::stewart::{PlatformPose, StewartGeometry};
+use docksim_world::stewart::{JointCircles, PlatformPose, StewartGeometry};
 
 /// Sampling period of the motion profile, s.
 pub const PROFILE_STEP_S: f64 = 0.005;
@@ -75,8 +75,13 @@ pub struct CheckSummary {
 /// mm (`ChasePlan::with_clearance`: eq. 4's side view alone overlaps B and C by 2.9 mm).
 pub const PLAN_CLEARANCE_MM: f64 = 3.0;
 
-fn leg_range(g: &StewartGeometry, pose: &PlatformPose, range: &mut [f64; 2]) -> [f64; 6] {
-    let l = g.leg_lengths(pose);
+fn leg_range(
+    g: &StewartGeometry,
+    joints: &JointCircles,
+    pose: &PlatformPose,
+    range: &mut [f64; 2],
+) -> [f64; 6] {
+    let l = g.leg_lengths_with(pose, joints);
     for v in l {
         range[0] = range[0].min(v);
         range[1] = range[1].max(v);
@@ -112,17 +117,19 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
     let mut max_speed = 0.0f64;
     let mut prev: Option<[f64; 6]> = None;
     let h_t = chaser.mechanism.h_t_mm;
+    // The platforms' joint circles, made once for the sweep (the same lengths).
+    let (tj, cj) = (target.platform.joints(), chaser.platform.joints());
     for i in 0..n {
         let t = i as f64 * PROFILE_STEP_S;
         let g = motion.pose_at(&rest, t);
         let p = target_platform_pose(&rig, &g);
-        target.platform.reachable(&p).map_err(|e| {
+        target.platform.reachable_with(&p, &tj).map_err(|e| {
             fail(
                 format!("target.motion at t = {t:.3} s"),
                 format!("the target platform cannot follow: {e}"),
             )
         })?;
-        let l = leg_range(&target.platform, &p, &mut t_range);
+        let l = leg_range(&target.platform, &tj, &p, &mut t_range);
         if let Some(q) = prev {
             for k in 0..6 {
                 max_speed = max_speed.max((l[k] - q[k]).abs() / PROFILE_STEP_S);
@@ -132,13 +139,13 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         // Docking there: O3 H_T below O2, the gripper turned as the gear.
         let o3 = g.position_mm + DVec3::new(0.0, 0.0, h_t);
         let pc = chaser_platform_pose(chaser, o3, g.nav_from_gear());
-        chaser.platform.reachable(&pc).map_err(|e| {
+        chaser.platform.reachable_with(&pc, &cj).map_err(|e| {
             fail(
                 format!("chaser docking at t = {t:.3} s"),
                 format!("the chaser cannot reach the gear (O3 {h_t} mm below O2): {e}"),
             )
         })?;
-        leg_range(&chaser.platform, &pc, &mut c_range);
+        leg_range(&chaser.platform, &cj, &pc, &mut c_range);
     }
     if max_speed > target.platform.max_leg_speed_mm_s {
         return Err(fail(
@@ -156,7 +163,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
         .platform
         .reachable(&home)
         .map_err(|e| fail("chaser.platform", e.to_string()))?;
-    leg_range(&chaser.platform, &home, &mut c_range);
+    leg_range(&chaser.platform, &cj, &home, &mut c_range);
     let start = motion.pose_at(&rest, 0.0);
     let m = &chaser.mechanism;
     let gap = chaser_home_o3(chaser).z - start.position_mm.z;
@@ -191,7 +198,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
                 format!("the chaser cannot fly {phase} of the plan: {e}"),
             )
         })?;
-        leg_range(&chaser.platform, &pc, &mut c_range);
+        leg_range(&chaser.platform, &cj, &pc, &mut c_range);
     }
     plan.check_sight_line(&mech, gear, &start, DVec3::ZERO, 0.0)
         .map_err(|e| fail("chaser.mechanism", format!("the plan hides the tires: {e}")))?;

@@ -361,10 +361,14 @@ impl LegCommand {
 }
 
 /// A geometry's six base and six top joint centres ([`StewartGeometry::base_joints`],
-/// [`StewartGeometry::top_joints`]), kept by a rig that commands every step.
+/// [`StewartGeometry::top_joints`], from [`StewartGeometry::joints`]), kept by a rig that
+/// commands every step and by checks that sweep many poses: the `_with` methods then
+/// give the same numbers without the 24 sines and cosines of the circles each call.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct JointCircles {
+pub struct JointCircles {
+    /// The base joint centres, base frame, mm.
     pub base: [DVec3; 6],
+    /// The top joint centres, top-plate frame, mm.
     pub top: [DVec3; 6],
 }
 
@@ -571,7 +575,7 @@ impl StewartGeometry {
     }
 
     /// [`Self::base_joints`] and [`Self::top_joints`].
-    pub(crate) fn joints(&self) -> JointCircles {
+    pub fn joints(&self) -> JointCircles {
         JointCircles {
             base: self.base_joints(),
             top: self.top_joints(),
@@ -579,7 +583,7 @@ impl StewartGeometry {
     }
 
     /// [`Self::leg_lengths`] with the joint circles given (the same numbers).
-    pub(crate) fn leg_lengths_with(&self, pose: &PlatformPose, joints: &JointCircles) -> [f64; 6] {
+    pub fn leg_lengths_with(&self, pose: &PlatformPose, joints: &JointCircles) -> [f64; 6] {
         let top = self.top_in_base(pose, &joints.top);
         std::array::from_fn(|i| (top[i] - joints.base[i]).length())
     }
@@ -826,8 +830,18 @@ impl StewartGeometry {
     /// [`StewartError::OutOfStroke`] names the leg furthest out, by how much, and how many
     /// legs are out.
     pub fn reachable(&self, pose: &PlatformPose) -> Result<(), StewartError> {
+        self.reachable_with(pose, &self.joints())
+    }
+
+    /// [`Self::reachable`] with the joint circles given ([`Self::joints`]; the same
+    /// answer).
+    pub fn reachable_with(
+        &self,
+        pose: &PlatformPose,
+        joints: &JointCircles,
+    ) -> Result<(), StewartError> {
         pose.check("pose")?;
-        let lengths = self.finite_leg_lengths(pose, &self.joints())?;
+        let lengths = self.finite_leg_lengths(pose, joints)?;
         let mut worst: Option<(usize, f64, f64, StrokeEnd, f64)> = None;
         let mut legs_out = 0;
         for (leg, &l) in lengths.iter().enumerate() {
