@@ -209,6 +209,30 @@ pub fn run_batch_counted(
     } else {
         opts.jobs
     };
+    let spec = WorkerSpec {
+        model_version: MODEL_VERSION,
+        scene: scene.clone(),
+        master: opts.seed,
+        prediction: opts.prediction,
+        whole_frames: opts.whole_frames,
+    };
+    // Worker processes start first: each makes its renderer (llvmpipe, its pipelines)
+    // while this process checks the scene and the folder, which took as long (about
+    // 0.1 s). Those not needed (a batch resumed with fewer runs left than jobs, or one
+    // refused below) are stopped unused.
+    let started = match &opts.workers {
+        Workers::Processes(exe) => {
+            if spec.reaches_a_worker_exactly() {
+                Some(start_workers(exe, &spec, jobs))
+            } else {
+                eprintln!(
+                    "docksim: some of the scene's numbers would reach a worker process rounded (JSON): the {jobs} jobs run as threads of this process instead"
+                );
+                None
+            }
+        }
+        Workers::Threads => None,
+    };
     crate::check::check(scene)
         .map_err(|e| BatchError::Option(format!("the scene is refused: {e}")))?;
     crate::output::check_dir(&opts.out).map_err(|e| path_err(&opts.out, e))?;
@@ -380,30 +404,11 @@ pub fn run_batch_counted(
         bar.advance(1, &line.outcome);
         Ok(())
     };
-    let spec = WorkerSpec {
-        model_version: MODEL_VERSION,
-        scene: scene.clone(),
-        master: opts.seed,
-        prediction: opts.prediction,
-        whole_frames: opts.whole_frames,
-    };
-    let processes = match &opts.workers {
-        Workers::Processes(exe) => {
-            let exact = spec.reaches_a_worker_exactly();
-            if !exact {
-                eprintln!(
-                    "docksim: some of the scene's numbers would reach a worker process rounded (JSON): the {jobs} jobs run as threads of this process instead"
-                );
-            }
-            Some(exe).filter(|_| exact)
-        }
-        _ => None,
-    };
-    let worker_error = match processes {
-        Some(exe) => {
+    let worker_error = match started {
+        Some(mut workers) => {
             // No more workers than runs to make (none when the batch is complete).
-            let workers = usize::try_from(todo_len).map_or(jobs, |n| n.min(jobs));
-            run_on_processes(exe, &spec, workers, todo, &stopped, &record)
+            workers.truncate(usize::try_from(todo_len).map_or(jobs, |n| n.min(jobs)));
+            run_on_processes(workers, todo, &stopped, &record)
         }
         None => {
             let pooled = on_joined_pool(jobs, || {
@@ -456,21 +461,35 @@ pub fn run_batch_counted(
     ))
 }
 
-/// Runs the `todo` runs on `jobs` worker processes of `exe` ([`super::worker`]), each
-/// line recorded as it comes; the first worker failure stops the batch and is returned.
-fn run_on_processes(
+/// `jobs` worker processes of `exe` ([`super::worker`]) started with `spec`, or why
+/// each could not be.
+fn start_workers(
     exe: &std::path::Path,
     spec: &WorkerSpec,
     jobs: usize,
+) -> Vec<Result<WorkerProcess, String>> {
+    let spec = match serde_json::to_string(spec) {
+        Ok(s) => s,
+        Err(e) => {
+            return (0..jobs)
+                .map(|_| Err(format!("the batch's worker spec: {e}")))
+                .collect();
+        }
+    };
+    let inline_raster = super::worker::inline_raster(jobs);
+    (0..jobs)
+        .map(|_| WorkerProcess::start(exe, &spec, inline_raster))
+        .collect()
+}
+
+/// Runs the `todo` runs on the `workers` ([`start_workers`]), each line recorded as it
+/// comes; the first worker failure stops the batch and is returned.
+fn run_on_processes(
+    workers: Vec<Result<WorkerProcess, String>>,
     todo: impl Iterator<Item = u64> + Send,
     stopped: &AtomicBool,
     record: &(impl Fn(&RunLine, String) -> Result<(), ()> + Sync),
 ) -> Option<String> {
-    let spec = match serde_json::to_string(spec) {
-        Ok(s) => s,
-        Err(e) => return Some(format!("the batch's worker spec: {e}")),
-    };
-    let inline_raster = super::worker::inline_raster(jobs);
     let todo = Mutex::new(todo);
     let failure: Mutex<Option<String>> = Mutex::new(None);
     let fail = |reason: String| {
@@ -480,10 +499,12 @@ fn run_on_processes(
         }
     };
     std::thread::scope(|s| {
-        let threads: Vec<_> = (0..jobs)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut worker = match WorkerProcess::start(exe, &spec, inline_raster) {
+        let threads: Vec<_> = workers
+            .into_iter()
+            .map(|started| {
+                let (todo, fail) = (&todo, &fail);
+                s.spawn(move || {
+                    let mut worker = match started {
                         Ok(w) => w,
                         Err(e) => return fail(e),
                     };

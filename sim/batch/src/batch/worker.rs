@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::run::{RunLine, run_one};
 use super::{BatchError, MAX_RUNS, MODEL_VERSION};
-use crate::frames::FrameSource;
+use crate::frames::{FrameSource, ViewKind};
 use crate::scene::Scene;
 
 /// Where a batch's jobs run.
@@ -154,7 +154,9 @@ pub fn serve(mut input: impl BufRead, mut output: impl Write) -> Result<(), Batc
             spec.model_version
         )));
     }
-    let mut source: Option<FrameSource> = None;
+    // The renderer now, while the parent checks the scene (a run whose renderer could
+    // not be made says why in its line, as when it is made for the first run).
+    let mut source = FrameSource::new(&spec.scene, ViewKind::Camera).ok();
     while let Some(line) = read_line(&mut input, MAX_INDEX_LINE, "run index").map_err(bad)? {
         let index: u64 = line
             .trim()
