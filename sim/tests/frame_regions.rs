@@ -123,3 +123,40 @@ fn a_frame_developed_in_a_region_from_its_draw_lists_is_the_whole_frame_there() 
     );
     assert_eq!(dev.image, full.image);
 }
+
+/// Frames developed in part into the buffers of the frames before them
+/// (`FrameSource::recycle`: the image and the sub-frame reset inside the last region
+/// alone) are the frames a fresh source makes, byte for byte, image and sub-frame, through
+/// regions that do and do not overlap the last one and a whole frame between them.
+#[test]
+fn frames_made_into_recycled_buffers_are_fresh_frames() {
+    let mut s = scene("z-motion.json");
+    s.noise.pixel_sigma = 1.5;
+    let tb = s.testbed().expect("testbed");
+    let mut recycling = FrameSource::new(&s, ViewKind::Camera).expect("frame source");
+    let mut fresh = FrameSource::new(&s, ViewKind::Camera).expect("frame source");
+    let draws = recycling.capture_draws(&tb).expect("draw lists");
+    let fresh_draws = fresh.capture_draws(&tb).expect("draw lists");
+    let mut order: Vec<Option<Vec<PixelRect>>> = regions().into_iter().map(Some).collect();
+    order.insert(2, None);
+    order.extend(regions().into_iter().rev().map(Some));
+    let mut recycled = 0;
+    for (k, region) in order.into_iter().enumerate() {
+        let seed = 5 + k as u64;
+        let want = fresh
+            .develop_draws(&fresh_draws, seed, region.clone())
+            .expect("fresh");
+        let got = recycling
+            .develop_draws(&draws, seed, region.clone())
+            .expect("recycled");
+        assert_eq!(got.coverage, want.coverage, "frame {k}");
+        assert!(got.image == want.image, "frame {k} ({region:?}): the image");
+        assert!(
+            got.subframes == want.subframes,
+            "frame {k} ({region:?}): the sub-frame"
+        );
+        recycled += usize::from(got.coverage.is_some());
+        recycling.recycle(got, &draws);
+    }
+    assert!(recycled >= 8, "{recycled} partial frames");
+}

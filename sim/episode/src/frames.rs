@@ -202,6 +202,25 @@ impl FrameSource {
         self.develop(subframes, seed, region)
     }
 
+    /// Hands back a frame of [`Self::develop_draws`] of `draws` once it has been read: a
+    /// partial frame's image and its one sub-frame are reset inside its region alone and
+    /// the next partial frame is made into them ([`EffectsProcessor::recycle`],
+    /// [`Renderer::recycle_frame`]), so that a tracking frame writes its region's pixels
+    /// and not the whole frame's, twice. The frames are the same as fresh ones. A whole
+    /// frame is dropped.
+    pub fn recycle(&mut self, dev: Developed, draws: &[DrawList]) {
+        let Some(rects) = dev.coverage else { return };
+        if let (Some(mut subframes), [draw]) = (dev.subframes, draws)
+            && subframes.len() == 1
+        {
+            // Drawn inside the rectangles' bounds alone (`develop_draws`).
+            let bounds = PixelRect::bounding(&rects);
+            self.renderer
+                .recycle_frame(subframes.swap_remove(0), draw, Some(bounds));
+        }
+        self.processor.recycle(dev.image, &rects);
+    }
+
     /// The frame from [`Self::capture`]'s sub-frames: through the camera effects (a
     /// camera view), computing only `region`'s pixels where the effects allow (see
     /// [`EffectsProcessor::apply_owned_in`]); exactly [`Self::frame`]'s pixels there.

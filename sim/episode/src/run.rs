@@ -391,6 +391,8 @@ fn fly(
             };
             if keep {
                 kept.push((p.taken_s, dev.image, rec.keypoints_px));
+            } else {
+                source.recycle(dev, &p.draws);
             }
             frames.push(rec);
         }

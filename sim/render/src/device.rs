@@ -717,7 +717,7 @@ impl Renderer {
                 }
             });
         }
-        self.readback.read_in(
+        self.readback.read_frame_in(
             &self.device,
             &self.queue,
             encoder,
@@ -726,6 +726,14 @@ impl Renderer {
             background_bytes(draw.background),
             READBACK_TIMEOUT,
         )
+    }
+
+    /// Hands back an image [`Self::render_in`] made of `draw` inside `region`, once read:
+    /// the next frame of the same background is read back into it, only its region's
+    /// pixels written ([`Readback::recycle`]; the same image as a fresh one).
+    pub fn recycle_frame(&mut self, image: RgbaImage, draw: &DrawList, region: Option<PixelRect>) {
+        let fill = background_bytes(draw.background);
+        self.readback.recycle(image, fill, region);
     }
 
     /// A colour attachment's operations: cleared to `background`, stored unless a

@@ -99,6 +99,9 @@ pub struct Developed {
 #[derive(Debug, Clone, Default)]
 pub struct EffectsProcessor {
     lens: Option<LensMap>,
+    /// A partial frame's image handed back ([`Self::recycle`]), every byte 0: the next
+    /// partial frame's output.
+    spare: Option<RgbaImage>,
 }
 
 /// A linear RGB float image, row-major.
@@ -112,6 +115,25 @@ impl EffectsProcessor {
     /// A processor (its lens map is built on the first distorted frame).
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Takes back the image of a partial frame ([`Developed::coverage`] `rects`), once
+    /// read: its pixels inside the rectangles' bounds are set to 0 (those outside are 0
+    /// already), and the next partial frame is finished into it, only its region
+    /// written (the same image as a fresh one).
+    pub fn recycle(&mut self, mut image: RgbaImage, rects: &[PixelRect]) {
+        let (w, h) = image.dimensions();
+        let r = PixelRect::within(Some(PixelRect::bounding(rects)), w, h);
+        let stride = 4 * w as usize;
+        let (a, b) = (4 * r.x0 as usize, 4 * r.x1 as usize);
+        for row in image
+            .chunks_exact_mut(stride)
+            .take(r.y1 as usize)
+            .skip(r.y0 as usize)
+        {
+            row[a..b].fill(0);
+        }
+        self.spare = Some(image);
     }
 
     /// The lens map of `camera`, built once per camera.
@@ -211,7 +233,11 @@ impl EffectsProcessor {
         // pass over the bytes (the same f32 operations, in the same order, as below).
         let defocus = effects.defocus_sigma_px > 0.0;
         if develops_in_part(subframes.len(), camera, effects) {
-            return Ok((finish_bytes(first, scale, noise, region), region.is_some()));
+            let spare = self.spare.take();
+            return Ok((
+                finish_bytes(first, scale, noise, region, spare),
+                region.is_some(),
+            ));
         }
         // Mean of the sub-frames.
         let n = subframes.len() as f32;
@@ -377,15 +403,19 @@ fn finish_run(
 /// [`finish_run`]). Multiplying by a scale of 1 and adding no noise leave a value as it
 /// is, bit for bit, so this is the planes' path (scale only when not 1, noise only when
 /// on) exactly. With `region`, only the pixels inside its rectangles are computed (the
-/// rest stay 0), each exactly as in the whole frame.
+/// rest stay 0), each exactly as in the whole frame. The output is `spare` when given
+/// (an image of this size, every byte 0: [`EffectsProcessor::recycle`]).
 fn finish_bytes(
     src: &RgbaImage,
     scale: f32,
     noise: Option<(NoiseField, f32)>,
     region: Option<&[PixelRect]>,
+    spare: Option<RgbaImage>,
 ) -> RgbaImage {
     let (w, h) = src.dimensions();
-    let mut img = RgbaImage::new(w, h);
+    let mut img = spare
+        .filter(|s| s.dimensions() == (w, h))
+        .unwrap_or_else(|| RgbaImage::new(w, h));
     let out: &mut [u8] = &mut img;
     let parallel = (w as usize) * (h as usize) >= PARALLEL_MIN_PX;
     let Some(rects) = region else {

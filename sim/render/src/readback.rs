@@ -23,6 +23,15 @@ pub struct Readback {
     buffer: wgpu::Buffer,
     width: u32,
     height: u32,
+    /// An image handed back for the next frame ([`Self::recycle`]).
+    spare: Option<Spare>,
+}
+
+/// An image of the readback's size whose every pixel is `fill`.
+#[derive(Debug)]
+struct Spare {
+    image: RgbaImage,
+    fill: [u8; 4],
 }
 
 /// Row pitch of a copy of `width` RGBA8 texels: the unpadded bytes rounded up to
@@ -47,7 +56,65 @@ impl Readback {
             buffer,
             width,
             height,
+            spare: None,
         }
+    }
+
+    /// Takes back an image [`Self::read_frame_in`] made with `fill` for `region` (`None`:
+    /// the whole texture): its pixels inside the region are set to `fill` (those outside
+    /// are `fill` already), and the next frame read with the same fill is read into it,
+    /// only its region written. An image of another size is dropped.
+    pub fn recycle(&mut self, mut image: RgbaImage, fill: [u8; 4], region: Option<PixelRect>) {
+        if image.dimensions() != (self.width, self.height) {
+            return;
+        }
+        let r = PixelRect::within(region, self.width, self.height);
+        let stride = (self.width * BYTES_PER_TEXEL) as usize;
+        let (a, b) = (
+            (r.x0 * BYTES_PER_TEXEL) as usize,
+            (r.x1 * BYTES_PER_TEXEL) as usize,
+        );
+        for row in image
+            .chunks_exact_mut(stride)
+            .take(r.y1 as usize)
+            .skip(r.y0 as usize)
+        {
+            for p in row[a..b].chunks_exact_mut(4) {
+                p.copy_from_slice(&fill);
+            }
+        }
+        self.spare = Some(Spare { image, fill });
+    }
+
+    /// [`Self::read_in`] into the image last handed back ([`Self::recycle`]) when it was
+    /// made with this `fill`: the same pixels, only `region`'s written.
+    #[allow(clippy::too_many_arguments)]
+    pub fn read_frame_in(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: wgpu::CommandEncoder,
+        texture: &wgpu::Texture,
+        region: Option<PixelRect>,
+        fill: [u8; 4],
+        timeout: Duration,
+    ) -> Result<RgbaImage, RenderError> {
+        let spare = match &self.spare {
+            Some(s) if s.fill == fill => self.spare.take().map(|s| s.image),
+            _ => None,
+        };
+        let ([img], _) = read_all_as(
+            device,
+            queue,
+            encoder,
+            [(&*self, texture)],
+            region,
+            fill,
+            timeout,
+            false,
+            [spare],
+        )?;
+        Ok(img)
     }
 
     /// Appends the copy of `texture` (RGBA8, this size) to `encoder`, submits it, waits at
@@ -114,16 +181,27 @@ impl Readback {
     }
 
     /// The mapped copy of rectangle `r` (`padded_row` bytes a row) as an image of this
-    /// size, `fill` outside it.
+    /// size, `fill` outside it: written into `spare` when given (an image of this size,
+    /// `fill` everywhere), its region's rows alone.
     fn image_of(
         &self,
         mapped: &[u8],
         r: PixelRect,
         padded_row: u32,
         fill: [u8; 4],
+        spare: Option<RgbaImage>,
     ) -> Result<RgbaImage, RenderError> {
         let (rw, rh) = (r.x1 - r.x0, r.y1 - r.y0);
         let row = (rw * BYTES_PER_TEXEL) as usize;
+        if let Some(mut img) = spare.filter(|s| s.dimensions() == (self.width, self.height)) {
+            let stride = (self.width * BYTES_PER_TEXEL) as usize;
+            let at = (r.x0 * BYTES_PER_TEXEL) as usize;
+            let rows = img.chunks_exact_mut(stride).skip(r.y0 as usize);
+            for (dst, src) in rows.zip(mapped.chunks_exact(padded_row as usize).take(rh as usize)) {
+                dst[at..at + row].copy_from_slice(&src[..row]);
+            }
+            return Ok(img);
+        }
         if (rw, rh) == (self.width, self.height) {
             return Self::crop_of(mapped, r, padded_row);
         }
@@ -161,7 +239,15 @@ pub fn read_all_in<const N: usize>(
     timeout: Duration,
 ) -> Result<[RgbaImage; N], RenderError> {
     read_all_as(
-        device, queue, encoder, targets, region, fill, timeout, false,
+        device,
+        queue,
+        encoder,
+        targets,
+        region,
+        fill,
+        timeout,
+        false,
+        std::array::from_fn(|_| None),
     )
     .map(|(images, _)| images)
 }
@@ -178,12 +264,21 @@ pub fn read_all_cropped<const N: usize>(
     timeout: Duration,
 ) -> Result<([RgbaImage; N], PixelRect), RenderError> {
     read_all_as(
-        device, queue, encoder, targets, region, [0; 4], timeout, true,
+        device,
+        queue,
+        encoder,
+        targets,
+        region,
+        [0; 4],
+        timeout,
+        true,
+        std::array::from_fn(|_| None),
     )
 }
 
 /// [`read_all_in`]'s images (`crop` false) or [`read_all_cropped`]'s (`crop` true), with
-/// the rectangle read (`region` clipped to the targets).
+/// the rectangle read (`region` clipped to the targets); an uncropped image is read into
+/// its target's `spares` entry when there is one (see [`Readback::image_of`]).
 #[allow(clippy::too_many_arguments)]
 fn read_all_as<const N: usize>(
     device: &wgpu::Device,
@@ -194,6 +289,7 @@ fn read_all_as<const N: usize>(
     fill: [u8; 4],
     timeout: Duration,
     crop: bool,
+    spares: [Option<RgbaImage>; N],
 ) -> Result<([RgbaImage; N], PixelRect), RenderError> {
     let first = targets[0].0;
     if targets
@@ -213,11 +309,17 @@ fn read_all_as<const N: usize>(
                 timeout: Some(timeout),
             })
             .map_err(|e| RenderError::Poll(e.to_string()))?;
+        let mut spares = spares;
+        let mut k = 0;
         let images = targets.map(|(rb, _)| {
+            let spare = spares[k].take();
+            k += 1;
             if crop {
                 RgbaImage::new(rw, rh)
             } else {
-                rb.fill_image(fill)
+                spare
+                    .filter(|s| s.dimensions() == (rb.width, rb.height))
+                    .unwrap_or_else(|| rb.fill_image(fill))
             }
         });
         return Ok((images, r));
@@ -296,10 +398,10 @@ fn read_all_as<const N: usize>(
     }
     let mut images = Vec::with_capacity(N);
     let mut failed = None;
-    for (rb, _) in &targets {
+    for ((rb, _), spare) in targets.iter().zip(spares) {
         let img = match rb.buffer.slice(..bytes).get_mapped_range() {
             Ok(m) if crop => Readback::crop_of(&m, r, padded_row),
-            Ok(m) => rb.image_of(&m, r, padded_row, fill),
+            Ok(m) => rb.image_of(&m, r, padded_row, fill, spare),
             Err(e) => Err(RenderError::Map(e.to_string())),
         };
         rb.buffer.unmap();

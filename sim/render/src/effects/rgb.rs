@@ -138,7 +138,7 @@ pub(super) fn rgb_scratch() -> RgbScratch {
     )
 }
 
-/// The RGB bytes of `super::finish_bytes(src, scale, noise, None)` (the whole frame).
+/// The RGB bytes of `super::finish_bytes(src, scale, noise, None, None)` (the whole frame).
 fn finish_rgb(src: &RgbaImage, scale: f32, noise: Option<(NoiseField, f32)>) -> Vec<u8> {
     let raw = src.as_raw();
     let pixels = raw.len() / 4;
