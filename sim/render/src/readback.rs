@@ -74,14 +74,13 @@ impl Readback {
             (r.x0 * BYTES_PER_TEXEL) as usize,
             (r.x1 * BYTES_PER_TEXEL) as usize,
         );
+        let span: Vec<u8> = fill.repeat((r.x1 - r.x0) as usize);
         for row in image
             .chunks_exact_mut(stride)
             .take(r.y1 as usize)
             .skip(r.y0 as usize)
         {
-            for p in row[a..b].chunks_exact_mut(4) {
-                p.copy_from_slice(&fill);
-            }
+            row[a..b].copy_from_slice(&span);
         }
         self.spare = Some(Spare { image, fill });
     }
