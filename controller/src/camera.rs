@@ -50,6 +50,13 @@ impl Distortion {
     pub fn distort(&self, p: DVec2) -> DVec2 {
         let (x, y) = (p.x, p.y);
         let r2 = x * x + y * y;
+        if r2.is_finite() && self.is_none() {
+            // The formula below with every coefficient 0, exactly: `radial` is 1 and each
+            // other term is a zero, so a coordinate comes out as it went in, a zero as +0
+            // (what `+ 0.0` makes of ±0). Not taken where r2 overflows (the formula then
+            // gives NaN). Most projections take it: the scenes' cameras have no lens.
+            return DVec2::new(x + 0.0, y + 0.0);
+        }
         let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
         DVec2::new(
             x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
@@ -274,6 +281,66 @@ impl Camera {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// `Distortion::distort`'s formula alone (no shortcut for a lens without distortion).
+    fn distort_by_formula(d: &Distortion, p: DVec2) -> DVec2 {
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3));
+        DVec2::new(
+            x * radial + 2.0 * d.p1 * x * y + d.p2 * (r2 + 2.0 * x * x),
+            y * radial + d.p1 * (r2 + 2.0 * y * y) + 2.0 * d.p2 * x * y,
+        )
+    }
+
+    /// The same bits in each coordinate (any NaN as any NaN).
+    fn same_bits(a: DVec2, b: DVec2) -> bool {
+        let same = |u: f64, v: f64| u.to_bits() == v.to_bits() || (u.is_nan() && v.is_nan());
+        same(a.x, b.x) && same(a.y, b.y)
+    }
+
+    #[test]
+    fn no_distortion_is_the_formula_with_zero_coefficients_bit_for_bit() {
+        let none = Distortion::default();
+        let special = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            5e-324,
+            -5e-324,
+            1e-160,
+            1e150,
+            -1e150,
+            1e160,
+            -1e160,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            0.3,
+            -0.7,
+        ];
+        for &x in &special {
+            for &y in &special {
+                let p = DVec2::new(x, y);
+                let (fast, slow) = (none.distort(p), distort_by_formula(&none, p));
+                assert!(same_bits(fast, slow), "{p:?}: {fast:?} against {slow:?}");
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn no_distortion_is_the_formula_on_image_coordinates(
+            x in -2.0f64..2.0, y in -2.0f64..2.0
+        ) {
+            let none = Distortion::default();
+            let p = DVec2::new(x, y);
+            let (fast, slow) = (none.distort(p), distort_by_formula(&none, p));
+            prop_assert!(same_bits(fast, slow), "{:?}: {:?} against {:?}", p, fast, slow);
+        }
+    }
 
     #[test]
     fn mount_axes_are_right_handed_and_follow_lambda() {
