@@ -19,9 +19,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
 use std::hint::black_box;
 
-fn bench(c: &mut Criterion) {
-    let (cam, gear) = (Camera::default(), GearGeometry::default());
-    let poses = [
+/// The benches' gear poses: at rest, a compound pose, and front and rear tires
+/// overlapping (roll 28°).
+fn poses() -> [(&'static str, GearPose); 3] {
+    [
         (
             "rest",
             GearPose {
@@ -46,7 +47,12 @@ fn bench(c: &mut Criterion) {
                 ..GearPose::default()
             },
         ),
-    ];
+    ]
+}
+
+fn bench(c: &mut Criterion) {
+    let (cam, gear) = (Camera::default(), GearGeometry::default());
+    let poses = poses();
     let mut group = c.benchmark_group("frame_to_pose_1280x1024");
     for (name, pose) in poses {
         let img = SyntheticFrame::default()
@@ -119,24 +125,7 @@ fn synthetic(c: &mut Criterion) {
         supersample: 2,
         ..SyntheticFrame::default()
     };
-    for (name, pose) in [
-        (
-            "rest",
-            GearPose {
-                position_mm: DVec3::new(400.0, 0.0, -111.2),
-                ..GearPose::default()
-            },
-        ),
-        (
-            "compound",
-            GearPose {
-                position_mm: DVec3::new(415.0, -12.0, -98.0),
-                roll_deg: 4.0,
-                pitch_deg: -6.0,
-                yaw_deg: 8.0,
-            },
-        ),
-    ] {
+    for (name, pose) in poses().into_iter().take(2) {
         group.bench_function(format!("draw_2x2/{name}"), |b| {
             b.iter(|| black_box(f.draw(&cam, &gear, black_box(&pose))).is_ok())
         });
