@@ -37,10 +37,10 @@ impl SyntheticFrame {
     /// Each tire's box of pixels is cast a row of rays at a time: the rays' x terms are
     /// made once a tire and their y terms once a row, and without lens distortion a row's
     /// rays are one loop without branches. Only the boxes' union is covered (not a
-    /// coverage value for every pixel of the frame). Each ray's arithmetic is the same
-    /// IEEE operations in the same order as one ray alone (`Camera::pixel_to_cam_ray`,
-    /// the two rotations, [`hits_cylinder`]), so the frame is the same bit for bit (a
-    /// test below checks it against the ray-by-ray caster). Four rays in AVX lanes were
+    /// coverage value for every pixel of the frame). Each ray is the same IEEE operations
+    /// in the same order as one ray alone (`Camera::pixel_to_cam_ray`, the two rotations)
+    /// and [`hits_cylinder`] answers as the test with early returns did, so the frame is
+    /// the same bit for bit (a test below checks it against the ray-by-ray caster). Four rays in AVX lanes were
     /// no faster on a Zen 2 core (its divider and root take as long a lane), so the loop
     /// is scalar.
     pub fn draw(&self, camera: &Camera, gear: &GearGeometry, pose: &GearPose) -> Result<RgbaImage> {
@@ -180,7 +180,7 @@ impl Rays<'_> {
         let pdy = (py - cam.cy_px) / cam.fy_px;
         if cam.distortion.is_none() {
             for (b, &x) in hit.iter_mut().zip(pdx) {
-                *b = hits_cylinder_lanes(o, self.pinhole_ray(x, pdy), cyl.r, cyl.half);
+                *b = hits_cylinder(o, self.pinhole_ray(x, pdy), cyl.r, cyl.half);
             }
         } else {
             for ((b, &x), &px) in hit.iter_mut().zip(pdx).zip(pxs) {
@@ -202,11 +202,13 @@ impl Rays<'_> {
     }
 }
 
-/// [`hits_cylinder`] without branches (a vector lane's form): every quantity computed,
-/// the cases chosen by selects. Where a case's quantity is used, it is the same value
-/// from the same operations, so the answer is the same.
+/// Does the ray `o + t·d`, t > 0, hit the solid cylinder x² + z² ≤ r², |y| ≤ half?
+/// Written without branches (5-10 % faster than with early returns in the start frame's
+/// bench): every quantity computed, the cases chosen by selects; where a case's quantity
+/// is used it is the same value from the same operations as in the branching form the
+/// tests keep, so the answer is the same.
 #[inline(always)]
-fn hits_cylinder_lanes(o: DVec3, d: DVec3, r: f64, half: f64) -> bool {
+fn hits_cylinder(o: DVec3, d: DVec3, r: f64, half: f64) -> bool {
     let a = d.x * d.x + d.z * d.z;
     let b = 2.0 * (o.x * d.x + o.z * d.z);
     let c = o.x * o.x + o.z * o.z - r * r;
@@ -234,39 +236,6 @@ fn hits_cylinder_lanes(o: DVec3, d: DVec3, r: f64, half: f64) -> bool {
     !miss_round & !miss_flat & (lo < hi) & (hi > 0.0)
 }
 
-/// Does the ray `o + t·d`, t > 0, hit the solid cylinder x² + z² ≤ r², |y| ≤ half?
-fn hits_cylinder(o: DVec3, d: DVec3, r: f64, half: f64) -> bool {
-    // Interval inside the infinite cylinder.
-    let a = d.x * d.x + d.z * d.z;
-    let b = 2.0 * (o.x * d.x + o.z * d.z);
-    let c = o.x * o.x + o.z * o.z - r * r;
-    let (t0, t1) = if a < 1e-15 {
-        if c > 0.0 {
-            return false;
-        }
-        (f64::NEG_INFINITY, f64::INFINITY)
-    } else {
-        let disc = b * b - 4.0 * a * c;
-        if disc < 0.0 {
-            return false;
-        }
-        let s = disc.sqrt();
-        ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
-    };
-    // Interval inside the slab |y| ≤ half.
-    let (s0, s1) = if d.y.abs() < 1e-15 {
-        if o.y.abs() > half {
-            return false;
-        }
-        (f64::NEG_INFINITY, f64::INFINITY)
-    } else {
-        let (p, q) = ((-half - o.y) / d.y, (half - o.y) / d.y);
-        (p.min(q), p.max(q))
-    };
-    let (lo, hi) = (t0.max(s0), t1.min(s1));
-    lo < hi && hi > 0.0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -274,6 +243,39 @@ mod tests {
     use glam::dvec3;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The caster's cylinder test as it was, with early returns: the oracle's. Does the ray `o + t·d`, t > 0, hit the solid cylinder x² + z² ≤ r², |y| ≤ half?
+    fn hits_cylinder(o: DVec3, d: DVec3, r: f64, half: f64) -> bool {
+        // Interval inside the infinite cylinder.
+        let a = d.x * d.x + d.z * d.z;
+        let b = 2.0 * (o.x * d.x + o.z * d.z);
+        let c = o.x * o.x + o.z * o.z - r * r;
+        let (t0, t1) = if a < 1e-15 {
+            if c > 0.0 {
+                return false;
+            }
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            let disc = b * b - 4.0 * a * c;
+            if disc < 0.0 {
+                return false;
+            }
+            let s = disc.sqrt();
+            ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
+        };
+        // Interval inside the slab |y| ≤ half.
+        let (s0, s1) = if d.y.abs() < 1e-15 {
+            if o.y.abs() > half {
+                return false;
+            }
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            let (p, q) = ((-half - o.y) / d.y, (half - o.y) / d.y);
+            (p.min(q), p.max(q))
+        };
+        let (lo, hi) = (t0.max(s0), t1.min(s1));
+        lo < hi && hi > 0.0
+    }
 
     /// The caster as it was, one ray at a time through `Camera::pixel_to_cam_ray`: the
     /// oracle of `draw`.

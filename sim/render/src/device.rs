@@ -717,7 +717,7 @@ impl Renderer {
                 }
             });
         }
-        self.readback.read_frame_in(
+        self.readback.read_in(
             &self.device,
             &self.queue,
             encoder,

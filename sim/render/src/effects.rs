@@ -122,17 +122,7 @@ impl EffectsProcessor {
     /// already), and the next partial frame is finished into it, only its region
     /// written (the same image as a fresh one).
     pub fn recycle(&mut self, mut image: RgbaImage, rects: &[PixelRect]) {
-        let (w, h) = image.dimensions();
-        let r = PixelRect::within(Some(PixelRect::bounding(rects)), w, h);
-        let stride = 4 * w as usize;
-        let (a, b) = (4 * r.x0 as usize, 4 * r.x1 as usize);
-        for row in image
-            .chunks_exact_mut(stride)
-            .take(r.y1 as usize)
-            .skip(r.y0 as usize)
-        {
-            row[a..b].fill(0);
-        }
+        crate::readback::fill_rect(&mut image, Some(PixelRect::bounding(rects)), [0; 4]);
         self.spare = Some(image);
     }
 

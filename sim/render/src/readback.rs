@@ -42,6 +42,26 @@ pub fn padded_bytes_per_row(width: u32) -> u32 {
     unpadded.div_ceil(align) * align
 }
 
+/// Sets every pixel of `image` inside `region` (`None`: all of it; clipped to the image)
+/// to `pixel`, a row's span at a time.
+pub(crate) fn fill_rect(image: &mut RgbaImage, region: Option<PixelRect>, pixel: [u8; 4]) {
+    let (w, h) = image.dimensions();
+    let r = PixelRect::within(region, w, h);
+    let stride = (w * BYTES_PER_TEXEL) as usize;
+    let (a, b) = (
+        (r.x0 * BYTES_PER_TEXEL) as usize,
+        (r.x1 * BYTES_PER_TEXEL) as usize,
+    );
+    let span: Vec<u8> = pixel.repeat((r.x1 - r.x0) as usize);
+    for row in image
+        .chunks_exact_mut(stride)
+        .take(r.y1 as usize)
+        .skip(r.y0 as usize)
+    {
+        row[a..b].copy_from_slice(&span);
+    }
+}
+
 impl Readback {
     /// The buffer for a `width × height` texture.
     pub fn new(device: &wgpu::Device, width: u32, height: u32) -> Self {
@@ -60,35 +80,38 @@ impl Readback {
         }
     }
 
-    /// Takes back an image [`Self::read_frame_in`] made with `fill` for `region` (`None`:
-    /// the whole texture): its pixels inside the region are set to `fill` (those outside
-    /// are `fill` already), and the next frame read with the same fill is read into it,
-    /// only its region written. An image of another size is dropped.
+    /// Takes back an image [`Self::read_in`] made with `fill` for `region` (`None`: the
+    /// whole texture): its pixels inside the region are set to `fill` (those outside are
+    /// `fill` already), and the next image read with the same fill is read into it, only
+    /// its region written. An image of another size is dropped.
     pub fn recycle(&mut self, mut image: RgbaImage, fill: [u8; 4], region: Option<PixelRect>) {
         if image.dimensions() != (self.width, self.height) {
             return;
         }
-        let r = PixelRect::within(region, self.width, self.height);
-        let stride = (self.width * BYTES_PER_TEXEL) as usize;
-        let (a, b) = (
-            (r.x0 * BYTES_PER_TEXEL) as usize,
-            (r.x1 * BYTES_PER_TEXEL) as usize,
-        );
-        let span: Vec<u8> = fill.repeat((r.x1 - r.x0) as usize);
-        for row in image
-            .chunks_exact_mut(stride)
-            .take(r.y1 as usize)
-            .skip(r.y0 as usize)
-        {
-            row[a..b].copy_from_slice(&span);
-        }
+        fill_rect(&mut image, region, fill);
         self.spare = Some(Spare { image, fill });
     }
 
-    /// [`Self::read_in`] into the image last handed back ([`Self::recycle`]) when it was
-    /// made with this `fill`: the same pixels, only `region`'s written.
+    /// Appends the copy of `texture` (RGBA8, this size) to `encoder`, submits it, waits at
+    /// most `timeout` for the GPU and the mapping, and returns the image without padding.
+    pub fn read(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: wgpu::CommandEncoder,
+        texture: &wgpu::Texture,
+        timeout: Duration,
+    ) -> Result<RgbaImage, RenderError> {
+        self.read_in(device, queue, encoder, texture, None, [0; 4], timeout)
+    }
+
+    /// As [`Self::read`], copying only `region`'s texels (`None`: all; a rectangle
+    /// reaching past the texture is clipped to it): the image is the texture's size,
+    /// `fill` outside the region. Read into the image last handed back
+    /// ([`Self::recycle`]) when that was made with this `fill`: the same pixels, only the
+    /// region's written.
     #[allow(clippy::too_many_arguments)]
-    pub fn read_frame_in(
+    pub fn read_in(
         &mut self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -112,45 +135,6 @@ impl Readback {
             timeout,
             false,
             [spare],
-        )?;
-        Ok(img)
-    }
-
-    /// Appends the copy of `texture` (RGBA8, this size) to `encoder`, submits it, waits at
-    /// most `timeout` for the GPU and the mapping, and returns the image without padding.
-    pub fn read(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        encoder: wgpu::CommandEncoder,
-        texture: &wgpu::Texture,
-        timeout: Duration,
-    ) -> Result<RgbaImage, RenderError> {
-        self.read_in(device, queue, encoder, texture, None, [0; 4], timeout)
-    }
-
-    /// As [`Self::read`], copying only `region`'s texels (`None`: all; a rectangle
-    /// reaching past the texture is clipped to it): the image is the texture's size,
-    /// `fill` outside the region.
-    #[allow(clippy::too_many_arguments)]
-    pub fn read_in(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        encoder: wgpu::CommandEncoder,
-        texture: &wgpu::Texture,
-        region: Option<PixelRect>,
-        fill: [u8; 4],
-        timeout: Duration,
-    ) -> Result<RgbaImage, RenderError> {
-        let [img] = read_all_in(
-            device,
-            queue,
-            encoder,
-            [(self, texture)],
-            region,
-            fill,
-            timeout,
         )?;
         Ok(img)
     }

@@ -161,7 +161,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
     let home = PlatformPose::HOME;
     chaser
         .platform
-        .reachable(&home)
+        .reachable_with(&home, &cj)
         .map_err(|e| fail("chaser.platform", e.to_string()))?;
     leg_range(&chaser.platform, &cj, &home, &mut c_range);
     let start = motion.pose_at(&rest, 0.0);
@@ -192,7 +192,7 @@ pub fn check(scene: &Scene) -> Result<CheckSummary, CheckError> {
     for phase in Phase::ALL {
         let p = plan.pose(phase);
         let pc = chaser_platform_pose(chaser, p.position_mm, p.nav_from_gripper());
-        chaser.platform.reachable(&pc).map_err(|e| {
+        chaser.platform.reachable_with(&pc, &cj).map_err(|e| {
             fail(
                 "chaser.platform",
                 format!("the chaser cannot fly {phase} of the plan: {e}"),
