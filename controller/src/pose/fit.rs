@@ -601,11 +601,13 @@ fn measure(
             &mut s.profile,
             &mut s.strayed,
         );
-        let mut jac = [0.0; 6];
+        let mut moved = [0.0; 6];
         for (j, cam_from_gear) in perturbed.iter().enumerate() {
             let pj = camera.project_cam(cam_from_gear.point(smp.p_gear))?;
-            jac[j] = smp.normal.dot(pj - smp.px) / H[j];
+            moved[j] = smp.normal.dot(pj - smp.px);
         }
+        // The six divisions apart from the projections: vector divisions.
+        let jac: [f64; 6] = std::array::from_fn(|j| moved[j] / H[j]);
         rows.push((found.map(|d| -d), jac));
     }
     if s.strayed {

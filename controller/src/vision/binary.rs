@@ -61,21 +61,68 @@ fn decimate_cells<const C: usize>(
     w: usize,
     out: &mut [u8],
 ) {
-    let (o1, o2, mid) = ((scale / 4) * C, ((3 * scale) / 4) * C, scale / 2);
-    let luma = |p: &[u8]| -> u32 {
-        if C == 1 {
-            256 * p[0] as u32
-        } else {
-            77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
+    // The default 4-pixel cells as fixed-size chunks: a loop the compiler vectorises.
+    if scale == 4 {
+        match C {
+            1 => return decimate_fixed::<1, 4>(data, stride, w, out),
+            3 => return decimate_fixed::<3, 12>(data, stride, w, out),
+            4 => return decimate_rgba4(data, stride, w, out),
+            _ => {}
         }
-    };
+    }
+    let (o1, o2, mid) = ((scale / 4) * C, ((3 * scale) / 4) * C, scale / 2);
     for (j, o) in out.chunks_exact_mut(w.max(1)).enumerate() {
         let start = (j * scale + mid) * stride;
         let row = &data[start..start + w * scale * C];
         for (cell, v) in row.chunks_exact(scale * C).zip(o.iter_mut()) {
-            let sum = luma(&cell[o1..o1 + C]) + luma(&cell[o2..o2 + C]);
+            let sum = cell_luma::<C>(&cell[o1..o1 + C]) + cell_luma::<C>(&cell[o2..o2 + C]);
             *v = ((sum + 256) >> 9) as u8;
         }
+    }
+}
+
+/// [`decimate_cells`] for cells of `N` bytes (`N / C` pixels) known at compile time.
+fn decimate_fixed<const C: usize, const N: usize>(
+    data: &[u8],
+    stride: usize,
+    w: usize,
+    out: &mut [u8],
+) {
+    let scale = N / C;
+    let (o1, o2, mid) = ((scale / 4) * C, ((3 * scale) / 4) * C, scale / 2);
+    for (j, o) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        let start = (j * scale + mid) * stride;
+        let cells = data[start..start + w * N].as_chunks::<N>().0;
+        for (cell, v) in cells.iter().zip(o.iter_mut()) {
+            let sum = cell_luma::<C>(&cell[o1..o1 + C]) + cell_luma::<C>(&cell[o2..o2 + C]);
+            *v = ((sum + 256) >> 9) as u8;
+        }
+    }
+}
+
+/// [`decimate_cells`] for RGBA pixels in cells of 4: each cell's pixels 1 and 3 taken as
+/// 32-bit words and their channels by shifts (loads the compiler turns into vector
+/// shuffles, where byte gathers stayed a byte at a time).
+fn decimate_rgba4(data: &[u8], stride: usize, w: usize, out: &mut [u8]) {
+    let word = |p: &[u8]| u32::from_le_bytes([p[0], p[1], p[2], p[3]]);
+    let luma = |p: u32| 77 * (p & 0xff) + 150 * ((p >> 8) & 0xff) + 29 * ((p >> 16) & 0xff);
+    for (j, o) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        let start = (j * 4 + 2) * stride;
+        let cells = data[start..start + w * 16].as_chunks::<16>().0;
+        for (cell, v) in cells.iter().zip(o.iter_mut()) {
+            let sum = luma(word(&cell[4..8])) + luma(word(&cell[12..16]));
+            *v = ((sum + 256) >> 9) as u8;
+        }
+    }
+}
+
+/// 256 × the grey of one pixel of `C` channels (BT.601 weights in 8-bit fixed point).
+#[inline(always)]
+fn cell_luma<const C: usize>(p: &[u8]) -> u32 {
+    if C == 1 {
+        256 * p[0] as u32
+    } else {
+        77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32
     }
 }
 
@@ -177,37 +224,9 @@ pub fn three_class_levels(hist: &[u64; 256], min_separation: f64) -> Option<Leve
     if total == 0 {
         return None;
     }
-    // Cumulative counts and sums: class [a, b] has n = N[b+1] − N[a], s = S[b+1] − S[a].
-    let mut cn = [0u64; 257];
-    let mut cs = [0f64; 257];
-    for i in 0..256 {
-        cn[i + 1] = cn[i] + hist[i];
-        cs[i + 1] = cs[i] + i as f64 * hist[i] as f64;
-    }
+    let (cn, cs) = cumulative(hist);
     let class = |a: usize, b: usize| -> (u64, f64) { (cn[b + 1] - cn[a], cs[b + 1] - cs[a]) };
-    let mut best = (-1.0f64, 0usize, 0usize);
-    for t1 in 0..254 {
-        let (n0, s0) = class(0, t1);
-        if n0 == 0 {
-            continue;
-        }
-        for t2 in t1 + 1..255 {
-            let (n1, s1) = class(t1 + 1, t2);
-            let (n2, s2) = class(t2 + 1, 255);
-            if n1 == 0 || n2 == 0 {
-                continue;
-            }
-            // Σ n_k m_k² is the between-class variance up to constants.
-            let v = s0 * s0 / n0 as f64 + s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64;
-            if v > best.0 {
-                best = (v, t1, t2);
-            }
-        }
-    }
-    let (_, t1, t2) = best;
-    if best.0 < 0.0 {
-        return None;
-    }
+    let (t1, t2) = search_pair(hist, &cn, &cs)?;
     let mean = |a: usize, b: usize| {
         let (n, s) = class(a, b);
         (n, s / n.max(1) as f64)
@@ -224,6 +243,55 @@ pub fn three_class_levels(hist: &[u64; 256], min_separation: f64) -> Option<Leve
         min: hist.iter().position(|&n| n > 0).unwrap_or(0) as u8,
         max: hist.iter().rposition(|&n| n > 0).unwrap_or(0) as u8,
     })
+}
+
+/// Cumulative counts and sums of a histogram: class [a, b] has n = N[b+1] − N[a],
+/// s = S[b+1] − S[a].
+fn cumulative(hist: &[u64; 256]) -> ([u64; 257], [f64; 257]) {
+    let mut cn = [0u64; 257];
+    let mut cs = [0f64; 257];
+    for i in 0..256 {
+        cn[i + 1] = cn[i] + hist[i];
+        cs[i + 1] = cs[i] + i as f64 * hist[i] as f64;
+    }
+    (cn, cs)
+}
+
+/// The thresholds (t1, t2) of [`three_class_levels`]: the first pair, t1 major, of the
+/// largest Σ n_k m_k² (the between-class variance up to constants), `None` when no pair
+/// leaves all three classes occupied.
+///
+/// A threshold at an empty level gives the classes of the threshold one below it, so the
+/// same variance, which never beats the one found first: only occupied levels are tried,
+/// and the pair is the one that trying all 254 · 253 / 2 pairs finds. The lower and upper
+/// classes' terms are made once a threshold, by the same operations.
+fn search_pair(hist: &[u64; 256], cn: &[u64; 257], cs: &[f64; 257]) -> Option<(usize, usize)> {
+    let class = |a: usize, b: usize| -> (u64, f64) { (cn[b + 1] - cn[a], cs[b + 1] - cs[a]) };
+    let occupied: Vec<usize> = (0..255).filter(|&t| hist[t] > 0).collect();
+    let upper: [f64; 255] = std::array::from_fn(|t2| {
+        let (n2, s2) = class(t2 + 1, 255);
+        s2 * s2 / n2 as f64
+    });
+    let mut best = (-1.0f64, 0usize, 0usize);
+    for (i, &t1) in occupied.iter().enumerate() {
+        let (n0, s0) = class(0, t1);
+        if t1 >= 254 || n0 == 0 {
+            continue;
+        }
+        let lower = s0 * s0 / n0 as f64;
+        for &t2 in &occupied[i + 1..] {
+            let (n1, s1) = class(t1 + 1, t2);
+            let n2 = cn[256] - cn[t2 + 1];
+            if n1 == 0 || n2 == 0 {
+                continue;
+            }
+            let v = lower + s1 * s1 / n1 as f64 + upper[t2];
+            if v > best.0 {
+                best = (v, t1, t2);
+            }
+        }
+    }
+    (best.0 >= 0.0).then_some((best.1, best.2))
 }
 
 /// [`otsu`] on a ready histogram.
@@ -285,24 +353,33 @@ pub fn binarize_dark(grid: &Grid, threshold: u8, mask: &mut Vec<u8>) {
 }
 
 /// Edge pixels of a binary mask: set pixels with a 4-neighbour unset or outside the image.
-/// Returns a mask of the same size (1 = edge).
+/// Returns a mask of the same size (1 = edge). A row at a time, without branches (a loop
+/// the compiler vectorises).
 pub fn edges(mask: &[u8], width: usize, height: usize, out: &mut Vec<u8>) {
     out.clear();
     out.resize(width * height, 0);
+    let w = width;
     for y in 0..height {
-        for x in 0..width {
-            let i = y * width + x;
-            if mask[i] == 0 {
-                continue;
+        let row = &mask[y * w..(y + 1) * w];
+        let o = &mut out[y * w..(y + 1) * w];
+        if y == 0 || y + 1 == height || w < 3 {
+            // Every set pixel of a border row (or of a frame too narrow for an inside).
+            for (o, &m) in o.iter_mut().zip(row) {
+                *o = u8::from(m != 0);
             }
-            let border = x == 0 || y == 0 || x + 1 == width || y + 1 == height;
-            out[i] = u8::from(
-                border
-                    || mask[i - 1] == 0
-                    || mask[i + 1] == 0
-                    || mask[i - width] == 0
-                    || mask[i + width] == 0,
-            );
+            continue;
+        }
+        let (up, down) = (&mask[(y - 1) * w..y * w], &mask[(y + 1) * w..(y + 2) * w]);
+        o[0] = u8::from(row[0] != 0);
+        o[w - 1] = u8::from(row[w - 1] != 0);
+        let inner = row[1..w - 1]
+            .iter()
+            .zip(&row[..w - 2])
+            .zip(&row[2..])
+            .zip(up[1..w - 1].iter().zip(&down[1..w - 1]));
+        for (o, (((&c, &l), &r), (&u, &d))) in o[1..w - 1].iter_mut().zip(inner) {
+            let inside = (l != 0) & (r != 0) & (u != 0) & (d != 0);
+            *o = u8::from((c != 0) & !inside);
         }
     }
 }
@@ -459,6 +536,104 @@ mod tests {
         decimate_gray(&f, 4, &mut g);
         assert_eq!((g.width, g.height), (4, 2));
         assert!(g.data.iter().all(|&v| v == 100));
+    }
+
+    /// [`three_class_levels`]' search as first written, over every pair of thresholds
+    /// (the reference): the chosen (t1, t2).
+    fn all_pairs(hist: &[u64; 256]) -> Option<(usize, usize)> {
+        let mut cn = [0u64; 257];
+        let mut cs = [0f64; 257];
+        for i in 0..256 {
+            cn[i + 1] = cn[i] + hist[i];
+            cs[i + 1] = cs[i] + i as f64 * hist[i] as f64;
+        }
+        let class = |a: usize, b: usize| (cn[b + 1] - cn[a], cs[b + 1] - cs[a]);
+        let mut best = (-1.0f64, 0usize, 0usize);
+        for t1 in 0..254 {
+            let (n0, s0) = class(0, t1);
+            if n0 == 0 {
+                continue;
+            }
+            for t2 in t1 + 1..255 {
+                let (n1, s1) = class(t1 + 1, t2);
+                let (n2, s2) = class(t2 + 1, 255);
+                if n1 == 0 || n2 == 0 {
+                    continue;
+                }
+                let v = s0 * s0 / n0 as f64 + s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64;
+                if v > best.0 {
+                    best = (v, t1, t2);
+                }
+            }
+        }
+        (best.0 >= 0.0).then_some((best.1, best.2))
+    }
+
+    proptest! {
+        #[test]
+        fn three_class_search_over_occupied_levels_is_the_all_pairs_search(
+            seed in any::<u64>(), occupied in 1u64..100, ties in any::<bool>()
+        ) {
+            // Histograms with `occupied` % of the levels filled (a frame's few grey levels
+            // up to noise's all of them), the extremes included, and with equal counts
+            // (ties between thresholds) when `ties`.
+            let mut hist = [0u64; 256];
+            for (i, n) in hist.iter_mut().enumerate() {
+                let r = seed.wrapping_add(i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32;
+                if r % 100 < occupied {
+                    *n = if ties { 10 } else { 1 + r % 5000 };
+                }
+            }
+            let want = all_pairs(&hist);
+            // The levels at the reference's thresholds, through the public function: the
+            // threshold it reports is t1 when the classes are distinct.
+            if let Some(l) = three_class_levels(&hist, 0.0) {
+                let (t1, _) = want.expect("the reference finds a pair where this does");
+                prop_assert_eq!(l.threshold as usize, t1);
+            }
+            let (cn, cs) = cumulative(&hist);
+            prop_assert_eq!(search_pair(&hist, &cn, &cs), want);
+        }
+    }
+
+    /// [`edges`] as first written, a pixel at a time (the reference).
+    fn naive_edges(mask: &[u8], width: usize, height: usize) -> Vec<u8> {
+        let mut out = vec![0u8; width * height];
+        for y in 0..height {
+            for x in 0..width {
+                let i = y * width + x;
+                if mask[i] == 0 {
+                    continue;
+                }
+                let border = x == 0 || y == 0 || x + 1 == width || y + 1 == height;
+                out[i] = u8::from(
+                    border
+                        || mask[i - 1] == 0
+                        || mask[i + 1] == 0
+                        || mask[i - width] == 0
+                        || mask[i + width] == 0,
+                );
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn edges_match_the_pixel_by_pixel_reference(
+            w in 1usize..40, h in 1usize..24, density in 0u64..100, seed in any::<u64>()
+        ) {
+            let mask: Vec<u8> = (0..(w * h) as u64)
+                .map(|i| {
+                    let r = seed.wrapping_add(i).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32;
+                    // Set cells of any non-zero value.
+                    if r % 100 < density { 1 + (r >> 8) as u8 % 255 } else { 0 }
+                })
+                .collect();
+            let mut e = vec![5; 3];
+            edges(&mask, w, h, &mut e);
+            prop_assert_eq!(e, naive_edges(&mask, w, h));
+        }
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::gear::GearGeometry;
 
 /// One connected blob of the binary grid, with its moments (grid units).
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(crate) struct Component {
     area: u32,
     sx: f64,
@@ -51,6 +51,12 @@ pub struct TireBlob {
 }
 
 /// Union-find labelling of the set cells of `mask` (8-connectivity) and their statistics.
+///
+/// The cells are taken a run at a time (a row's consecutive set cells): each run is one
+/// provisional label, joined to the runs of the row above that touch it, diagonally
+/// included. The statistics are then summed a cell at a time in raster order, as a
+/// cell-by-cell labelling sums them, and the components come in the raster order of their
+/// first cells: the result is the cell-by-cell labelling's (`tests::cell_by_cell`).
 pub(crate) fn components(
     mask: &[u8],
     edge: &[u8],
@@ -62,7 +68,6 @@ pub(crate) fn components(
     labels.clear();
     labels.resize(w * h, 0);
     parent.clear();
-    parent.push(0);
     fn find(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
             parent[x as usize] = parent[parent[x as usize] as usize];
@@ -70,84 +75,98 @@ pub(crate) fn components(
         }
         x
     }
+    // (row, first cell, end (exclusive)); run i's provisional label is i.
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    let mut above = 0..0;
     for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            if mask[i] == 0 {
-                continue;
+        let row = &mask[y * w..(y + 1) * w];
+        let first = runs.len();
+        let mut x = 0;
+        while let Some(a) = next_set(row, x) {
+            let b = next_unset(row, a);
+            let id = runs.len() as u32;
+            runs.push((y, a, b));
+            parent.push(id);
+            // Runs of the row above covering any of a − 1 ..= b (cells a..b and their
+            // diagonal neighbours); `above` is in x order, so skip those ending before.
+            while above.start < above.end && runs[above.start].2 < a {
+                above.start += 1;
             }
-            let mut best = 0u32;
-            let mut neigh = [0u32; 4];
-            let mut n = 0;
-            if x > 0 && labels[i - 1] != 0 {
-                neigh[n] = labels[i - 1];
-                n += 1;
-            }
-            if y > 0 {
-                let lo = x.saturating_sub(1);
-                let hi = (x + 1).min(w - 1);
-                for xx in lo..=hi {
-                    let l = labels[i - w - x + xx];
-                    if l != 0 {
-                        neigh[n] = l;
-                        n += 1;
-                    }
+            let mut k = above.start;
+            while k < above.end && runs[k].1 <= b {
+                let (ra, rb) = (find(parent, id), find(parent, k as u32));
+                if ra != rb {
+                    let (lo, hi) = (ra.min(rb), ra.max(rb));
+                    parent[hi as usize] = lo;
                 }
+                k += 1;
             }
-            for &l in &neigh[..n] {
-                let r = find(parent, l);
-                best = if best == 0 { r } else { best.min(r) };
-            }
-            if best == 0 {
-                best = parent.len() as u32;
-                parent.push(best);
-            } else {
-                for &l in &neigh[..n] {
-                    let r = find(parent, l);
-                    parent[r as usize] = best;
-                }
-            }
-            labels[i] = best;
+            x = b;
         }
+        above = first..runs.len();
     }
-    // Flatten and accumulate.
-    let mut root_to_comp = vec![u32::MAX; parent.len()];
+    // Flatten and accumulate, in raster order.
+    let mut root_to_comp = vec![u32::MAX; runs.len()];
     let mut comps: Vec<Component> = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            if labels[i] == 0 {
-                continue;
-            }
-            let r = find(parent, labels[i]) as usize;
-            if root_to_comp[r] == u32::MAX {
-                root_to_comp[r] = comps.len() as u32;
-                comps.push(Component {
-                    x0: x,
-                    y0: y,
-                    x1: x,
-                    y1: y,
-                    ..Component::default()
-                });
-            }
-            let k = root_to_comp[r];
-            labels[i] = k + 1;
-            let c = &mut comps[k as usize];
-            let (fx, fy) = (x as f64 + 0.5, y as f64 + 0.5);
+    for (id, &(y, a, b)) in runs.iter().enumerate() {
+        let r = find(parent, id as u32) as usize;
+        if root_to_comp[r] == u32::MAX {
+            root_to_comp[r] = comps.len() as u32;
+            comps.push(Component {
+                x0: a,
+                y0: y,
+                x1: a,
+                y1: y,
+                ..Component::default()
+            });
+        }
+        let k = root_to_comp[r];
+        labels[y * w + a..y * w + b].fill(k + 1);
+        let c = &mut comps[k as usize];
+        let fy = y as f64 + 0.5;
+        for x in a..b {
+            let fx = x as f64 + 0.5;
             c.area += 1;
             c.sx += fx;
             c.sy += fy;
             c.sxx += fx * fx;
             c.syy += fy * fy;
             c.sxy += fx * fy;
-            c.edge += edge[i] as u32;
-            c.x0 = c.x0.min(x);
-            c.x1 = c.x1.max(x);
-            c.y0 = c.y0.min(y);
-            c.y1 = c.y1.max(y);
+            c.edge += edge[y * w + x] as u32;
         }
+        c.x0 = c.x0.min(a);
+        c.x1 = c.x1.max(b - 1);
+        c.y1 = y;
     }
     comps
+}
+
+/// The first set cell of `row` at or after `x`, skipping unset cells eight at a time.
+#[inline]
+fn next_set(row: &[u8], mut x: usize) -> Option<usize> {
+    while let Some(chunk) = row.get(x..x + 8) {
+        let v = u64::from_le_bytes(chunk.try_into().unwrap_or([0; 8]));
+        if v != 0 {
+            return Some(x + (v.trailing_zeros() / 8) as usize);
+        }
+        x += 8;
+    }
+    (x..row.len()).find(|&i| row[i] != 0)
+}
+
+/// The first unset cell of `row` at or after `x` (or its length).
+#[inline]
+fn next_unset(row: &[u8], mut x: usize) -> usize {
+    while let Some(chunk) = row.get(x..x + 8) {
+        // The lowest zero byte's high bit (the bits above it may be false alarms).
+        let v = u64::from_le_bytes(chunk.try_into().unwrap_or([0; 8]));
+        let z = v.wrapping_sub(0x0101_0101_0101_0101) & !v & 0x8080_8080_8080_8080;
+        if z != 0 {
+            return x + (z.trailing_zeros() / 8) as usize;
+        }
+        x += 8;
+    }
+    (x..row.len()).find(|&i| row[i] == 0).unwrap_or(row.len())
 }
 
 impl Component {
@@ -316,21 +335,20 @@ pub(crate) fn measure(
                 gx += 1;
             }
             let (px0, px1) = ((gx0 + start) * s, ((gx0 + gx) * s).min(x1));
-            let (mut first, mut last) = (usize::MAX, 0);
-            for (x, &g) in (px0..px1).zip(&row[px0 - x0..px1 - x0]) {
+            let greys = &row[px0 - x0..px1 - x0];
+            // Exact integer sums: a pixel of no coverage adds zeros, without a branch.
+            for (x, &g) in (px0..px1).zip(greys) {
                 let w = lut[g as usize] as u64;
-                if w > 0 {
-                    let xi = x as u64;
-                    rm += w;
-                    rmx += w * xi;
-                    rmxx += w * xi * xi;
-                    first = first.min(x);
-                    last = x;
-                }
+                let xi = x as u64;
+                rm += w;
+                rmx += w * xi;
+                rmxx += w * xi * xi;
             }
-            if first != usize::MAX {
-                bx0 = bx0.min(first);
-                bx1 = bx1.max(last + 1);
+            let covered = |g: &u8| lut[*g as usize] > 0;
+            if let Some(first) = greys.iter().position(covered) {
+                let last = greys.iter().rposition(covered).unwrap_or(first);
+                bx0 = bx0.min(px0 + first);
+                bx1 = bx1.max(px0 + last + 1);
             }
         }
         if rm > 0 {
@@ -858,3 +876,6 @@ fn label_merged_front(
         .ok_or_else(|| Error::DegenerateTriangle("A, B and C lie on one image line".into()))?;
     Ok((order, keypoints, true))
 }
+
+#[cfg(test)]
+mod tests;
