@@ -477,6 +477,24 @@ fn grey_nearest(frame: &Frame<'_>, p: DVec2, strayed: &mut bool) -> Option<f64> 
     Some(frame.gray(x, y) as f64)
 }
 
+/// Whether [`grey_nearest`] reads every point of the segment from `a` to `b` (points
+/// `px + normal·k` for integer k between the ends) inside the frame and held by it: both
+/// ends inside the frame and one rectangle of the frame's coverage holding the pixel box
+/// between them. Each coordinate of `px + normal·k` is monotone in k (IEEE products and
+/// sums round monotonically) and so is its pixel (truncation), so the points' pixels lie
+/// in that box. `false` (the careful reading) when either end is outside or not finite.
+#[inline]
+fn segment_held(frame: &Frame<'_>, a: DVec2, b: DVec2) -> bool {
+    let (w, h) = (frame.width() as f64, frame.height() as f64);
+    let inside = |p: DVec2| p.x >= 0.0 && p.y >= 0.0 && p.x < w && p.y < h;
+    if !(inside(a) && inside(b)) {
+        return false;
+    }
+    let (ax, ay, bx, by) = (a.x as usize, a.y as usize, b.x as usize, b.y as usize);
+    let (x0, y0) = (ax.min(bx), ay.min(by));
+    frame.holds(x0, y0, ax.max(bx) - x0, ay.max(by) - y0)
+}
+
 /// Signed distance along `normal` from `px` to the nearest dark-to-bright edge within
 /// `search` pixels, or `None`. The profile is read a pixel at a time (nearest pixel);
 /// the crossing found is then measured on bilinear samples around it, against the level
@@ -492,10 +510,32 @@ fn find_edge(
 ) -> Option<f64> {
     let m = search.ceil().max(2.0) as i64;
     profile.clear();
-    for k in -m..=m {
-        profile.push(grey_nearest(frame, px + normal * k as f64, strayed)?);
+    if segment_held(frame, px + normal * -m as f64, px + normal * m as f64) {
+        // Every pixel between two held ends is held: read them without the checks.
+        for k in -m..=m {
+            let p = px + normal * k as f64;
+            profile.push(frame.gray(p.x as usize, p.y as usize) as f64);
+        }
+    } else {
+        for k in -m..=m {
+            profile.push(grey_nearest(frame, px + normal * k as f64, strayed)?);
+        }
     }
-    let g = &profile[..];
+    find_edge_from_profile(frame, px, normal, m, min_contrast, profile, strayed)
+}
+
+/// [`find_edge`] once its profile (the nearest pixels' grey at `px + normal·k`,
+/// k = −m..=m) is read.
+fn find_edge_from_profile(
+    frame: &Frame<'_>,
+    px: DVec2,
+    normal: DVec2,
+    m: i64,
+    min_contrast: f64,
+    profile: &[f64],
+    strayed: &mut bool,
+) -> Option<f64> {
+    let g = profile;
     let (lo, hi) = g
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
@@ -818,123 +858,4 @@ pub fn fit(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::synthetic::SyntheticFrame;
-
-    fn rest() -> GearPose {
-        GearPose {
-            position_mm: DVec3::new(400.0, 0.0, -111.2),
-            ..GearPose::default()
-        }
-    }
-
-    #[test]
-    fn converges_from_an_offset_start_and_reports_its_spread() {
-        let (cam, gear) = (Camera::default(), GearGeometry::default());
-        let truth = GearPose {
-            position_mm: DVec3::new(410.0, -12.0, -100.0),
-            roll_deg: 6.0,
-            pitch_deg: -4.0,
-            yaw_deg: 8.0,
-        };
-        let img = SyntheticFrame::default().draw(&cam, &gear, &truth).unwrap();
-        let frame = Frame::from_rgba(&img);
-        let start = GearPose {
-            position_mm: truth.position_mm + DVec3::new(3.0, -2.0, 2.0),
-            roll_deg: truth.roll_deg + 1.5,
-            pitch_deg: truth.pitch_deg - 1.0,
-            yaw_deg: truth.yaw_deg + 2.0,
-        };
-        let mut s = FitScratch::default();
-        let f = fit(
-            &frame,
-            &cam,
-            &gear,
-            &start,
-            &[],
-            &FitOptions::default(),
-            &mut s,
-        )
-        .unwrap();
-        let (dp, da) = f.pose.error_to(&truth);
-        assert!(dp < 0.3 && da < 0.1, "off by {dp} mm {da}°: {f:?}");
-        assert!(f.rejection().is_none(), "{f:?}");
-        assert!(f.rms_px < 0.3, "{f:?}");
-        // The spread is small but not zero, and the pose error lies within a few of it.
-        assert!(
-            f.std.position_mm.iter().all(|&s| s > 0.0 && s < 0.5),
-            "{f:?}"
-        );
-    }
-
-    #[test]
-    fn a_wrong_pose_is_refused() {
-        let (cam, gear) = (Camera::default(), GearGeometry::default());
-        let img = SyntheticFrame::default()
-            .draw(&cam, &gear, &rest())
-            .unwrap();
-        let frame = Frame::from_rgba(&img);
-        // Far outside the search range: the outline finds nothing to fit.
-        let start = GearPose {
-            position_mm: rest().position_mm + DVec3::new(0.0, 60.0, 0.0),
-            ..rest()
-        };
-        let mut s = FitScratch::default();
-        let f = fit(
-            &frame,
-            &cam,
-            &gear,
-            &start,
-            &[],
-            &FitOptions::default(),
-            &mut s,
-        )
-        .unwrap();
-        assert!(f.rejection().is_some(), "{f:?}");
-    }
-
-    #[test]
-    fn occluded_samples_are_left_out_and_an_unfixed_pose_is_refused() {
-        let (cam, gear) = (Camera::default(), GearGeometry::default());
-        let img = SyntheticFrame::default()
-            .draw(&cam, &gear, &rest())
-            .unwrap();
-        let frame = Frame::from_rgba(&img);
-        let mut s = FitScratch::default();
-        let opts = FitOptions::default();
-        let all = fit(&frame, &cam, &gear, &rest(), &[], &opts, &mut s).unwrap();
-        assert!(all.rejection().is_none(), "{all:?}");
-        let rect = |x0: f64, y0: f64, x1: f64, y1: f64| Occluder {
-            polygon_px: vec![
-                DVec2::new(x0, y0),
-                DVec2::new(x1, y0),
-                DVec2::new(x1, y1),
-                DVec2::new(x0, y1),
-            ],
-        };
-        // Half of rear tire B covered: fitted from the rest, as well as before.
-        let b = crate::pose::refine::silhouette_centroids(&cam, &gear, &rest()).unwrap()[2];
-        let half_b = rect(b.x, b.y - 200.0, 1280.0, b.y + 200.0);
-        let part = fit(&frame, &cam, &gear, &rest(), &[half_b], &opts, &mut s).unwrap();
-        assert!(
-            part.samples < all.samples,
-            "{} vs {}",
-            part.samples,
-            all.samples
-        );
-        assert!(part.tire_samples[2] < all.tire_samples[2], "{part:?}");
-        assert!(part.rejection().is_none(), "{part:?}");
-        assert!(part.pose.error_to(&rest()).0 < 0.3, "{part:?}");
-        // Both rear tires covered: the front pair alone does not fix the pose.
-        let rear = rect(0.0, b.y - 150.0, 1280.0, 1024.0);
-        let front = fit(&frame, &cam, &gear, &rest(), &[rear], &opts, &mut s).unwrap();
-        assert_eq!(
-            front.tire_samples[2] + front.tire_samples[3],
-            0,
-            "{front:?}"
-        );
-        let why = front.rejection().expect("refused");
-        assert!(why.contains("does not fix the pose"), "{why}");
-    }
-}
+mod tests;
