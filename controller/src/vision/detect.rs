@@ -35,6 +35,8 @@ pub struct TireDetector {
     camera: Camera,
     gear: GearGeometry,
     grid: Grid,
+    /// The frame's grey grid before the closing (split on it).
+    raw: Grid,
     tmp: Vec<u8>,
     mask: Vec<u8>,
     edges: Vec<u8>,
@@ -60,6 +62,7 @@ impl TireDetector {
             camera,
             gear,
             grid: Grid::default(),
+            raw: Grid::default(),
             tmp: Vec::new(),
             mask: Vec::new(),
             edges: Vec::new(),
@@ -103,7 +106,8 @@ impl TireDetector {
                 8 * s
             )));
         }
-        binary::decimate_gray(frame, s, &mut self.grid);
+        binary::decimate_gray(frame, s, &mut self.raw);
+        self.grid.clone_from(&self.raw);
         binary::close(&mut self.grid, cfg.closing_radius as usize, &mut self.tmp);
         let hist = binary::histogram(&self.grid.data);
         let two = binary::levels_from_histogram(&hist);
@@ -245,9 +249,7 @@ impl TireDetector {
         order.sort_by_key(|&k| std::cmp::Reverse(comps[k].area()));
         // The closing bridges the narrow gap between touching tires: split on the frame's
         // grey grid before it, thresholded alike.
-        let mut raw = Grid::default();
-        binary::decimate_gray(frame, self.grid.scale, &mut raw);
-        let dark: Vec<bool> = raw.data.iter().map(|&v| v <= threshold).collect();
+        let dark: Vec<bool> = self.raw.data.iter().map(|&v| v <= threshold).collect();
         let mut next = comps.len() as u32 + 1;
         for k in order.into_iter().take(4) {
             if accepted.len() >= 4 {

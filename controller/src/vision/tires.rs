@@ -385,6 +385,34 @@ pub(crate) fn measure(
     })
 }
 
+/// `out` = `cells` (a `w × h` box) eroded by the 4-neighbourhood: a cell stays set when it
+/// and its four neighbours are set, and no cell on the box's border stays. A row at a
+/// time without branches (a loop the compiler vectorises).
+fn erode(cells: &[bool], out: &mut [bool], w: usize, h: usize) {
+    for y in 0..h {
+        let o = &mut out[y * w..(y + 1) * w];
+        if y == 0 || y + 1 == h || w < 3 {
+            o.fill(false);
+            continue;
+        }
+        let (up, row, down) = (
+            &cells[(y - 1) * w..y * w],
+            &cells[y * w..(y + 1) * w],
+            &cells[(y + 1) * w..(y + 2) * w],
+        );
+        o[0] = false;
+        o[w - 1] = false;
+        let inner = row[1..w - 1]
+            .iter()
+            .zip(&row[..w - 2])
+            .zip(&row[2..])
+            .zip(up[1..w - 1].iter().zip(&down[1..w - 1]));
+        for (o, (((&c, &l), &r), (&u, &d))) in o[1..w - 1].iter_mut().zip(inner) {
+            *o = c & l & r & u & d;
+        }
+    }
+}
+
 /// Settings of [`split`].
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct SplitOptions {
@@ -417,29 +445,21 @@ pub(crate) fn split(
     } = opts;
     let (x0, y0) = (c.x0, c.y0);
     let (bw, bh) = (c.x1 - c.x0 + 1, c.y1 - c.y0 + 1);
-    let blob: Vec<bool> = (0..bw * bh)
-        .map(|i| labels[(y0 + i / bw) * w + x0 + i % bw] == label)
+    // The box's rows of the grid, a row at a time.
+    let rows = |grid_row: usize| (y0 + grid_row) * w + x0..(y0 + grid_row) * w + x0 + bw;
+    let blob: Vec<bool> = (0..bh)
+        .flat_map(|y| labels[rows(y)].iter().map(|&l| l == label))
         .collect();
     // Erode the unclosed dark cells of the blob; regrow over the whole blob.
-    let mut cur: Vec<bool> = (0..bw * bh)
-        .map(|i| blob[i] && dark[(y0 + i / bw) * w + x0 + i % bw])
+    let mut cur: Vec<bool> = (0..bh)
+        .flat_map(|y| dark[rows(y)].iter().copied())
+        .zip(&blob)
+        .map(|(d, &b)| b && d)
         .collect();
+    let mut prev = vec![false; bw * bh];
     for _ in 0..max_erosions {
-        let prev = cur.clone();
-        for y in 0..bh {
-            for x in 0..bw {
-                let i = y * bw + x;
-                cur[i] = prev[i]
-                    && x > 0
-                    && y > 0
-                    && x + 1 < bw
-                    && y + 1 < bh
-                    && prev[i - 1]
-                    && prev[i + 1]
-                    && prev[i - bw]
-                    && prev[i + bw];
-            }
-        }
+        prev.copy_from_slice(&cur);
+        erode(&prev, &mut cur, bw, bh);
         // Pieces of the eroded blob (4-connectivity).
         let mut piece = vec![u32::MAX; bw * bh];
         let mut sizes: Vec<u32> = Vec::new();
@@ -451,27 +471,28 @@ pub(crate) fn split(
             let id = sizes.len() as u32;
             sizes.push(0);
             piece[start] = id;
-            stack.push(start);
-            while let Some(i) = stack.pop() {
+            // Cells as (x, y): no division a cell.
+            stack.push((start % bw, start / bw));
+            while let Some((x, y)) = stack.pop() {
                 sizes[id as usize] += 1;
-                let (x, y) = (i % bw, i / bw);
-                let mut visit = |j: usize| {
+                let mut visit = |x: usize, y: usize| {
+                    let j = y * bw + x;
                     if cur[j] && piece[j] == u32::MAX {
                         piece[j] = id;
-                        stack.push(j);
+                        stack.push((x, y));
                     }
                 };
                 if x > 0 {
-                    visit(i - 1);
+                    visit(x - 1, y);
                 }
                 if x + 1 < bw {
-                    visit(i + 1);
+                    visit(x + 1, y);
                 }
                 if y > 0 {
-                    visit(i - bw);
+                    visit(x, y - 1);
                 }
                 if y + 1 < bh {
-                    visit(i + bw);
+                    visit(x, y + 1);
                 }
             }
         }

@@ -180,3 +180,31 @@ fn runs_label_shapes_that_join_late_and_touch_diagonally() {
     let comps = components(&board, &edge, w, h, &mut Vec::new(), &mut Vec::new());
     assert_eq!(comps.len(), 1);
 }
+
+proptest! {
+    /// [`erode`] is the cell-by-cell erosion as first written.
+    #[test]
+    fn erosion_is_the_cell_by_cell_erosion(
+        w in 1usize..40, h in 1usize..30, density in 0u64..100, seed in any::<u64>()
+    ) {
+        let cells: Vec<bool> = mask_of(w, h, density, 1, seed).iter().map(|&v| v != 0).collect();
+        let mut want = vec![false; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                want[i] = cells[i]
+                    && x > 0
+                    && y > 0
+                    && x + 1 < w
+                    && y + 1 < h
+                    && cells[i - 1]
+                    && cells[i + 1]
+                    && cells[i - w]
+                    && cells[i + w];
+            }
+        }
+        let mut got = vec![true; w * h];
+        erode(&cells, &mut got, w, h);
+        prop_assert_eq!(got, want);
+    }
+}
