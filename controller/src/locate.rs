@@ -100,6 +100,13 @@ fn sweep_hypotheses(
             probes.push(DVec3::new(0.6 * r * cs, side, 0.6 * r * sn));
         }
     }
+    // The sweep's rotations about the unit x axis: their x and w are the half-angles' sine
+    // and cosine, which glam's `from_axis_angle` scales any unit axis by (the same
+    // products, so the same rotations as making each one there).
+    let half_turns: [DQuat; SWEEP_STEPS] = std::array::from_fn(|k| {
+        let phi = k as f64 * std::f64::consts::TAU / SWEEP_STEPS as f64;
+        DQuat::from_axis_angle(DVec3::X, phi)
+    });
     let mut scored: Vec<(f64, GearPose)> = Vec::new();
     // Blob pairs in one order: the other is the same pose with the tires swapped.
     for i in 0..points.len() {
@@ -119,9 +126,10 @@ fn sweep_hypotheses(
                     let align = DQuat::from_rotation_arc(dg.normalize(), dn.normalize());
                     let mid_n = 0.5 * (pi + pj);
                     let mid_g = 0.5 * (centres[ti] + centres[tj]);
-                    for k in 0..SWEEP_STEPS {
-                        let phi = k as f64 * std::f64::consts::TAU / SWEEP_STEPS as f64;
-                        let rot = DQuat::from_axis_angle(dn.normalize(), phi) * align;
+                    let axis = dn.normalize();
+                    for turn in &half_turns {
+                        let v = axis * turn.x;
+                        let rot = DQuat::from_xyzw(v.x, v.y, v.z, turn.w) * align;
                         let t = mid_n - rot * mid_g;
                         // The tires' centres first: three of four must be dark (or behind
                         // the chaser's body) before the interiors are probed.
