@@ -135,6 +135,23 @@ impl Occluder {
         if v.len() < 3 {
             return false;
         }
+        // A point beyond the polygon's box by more than the margin is neither inside nor
+        // near it; the slack of 1e-6 px lies far above the rounding of the tests below
+        // (an edge's crossing is within a few ulps of its ends' span), so this decides as
+        // they would. Not used when a vertex is not finite.
+        let (lo, hi, finite) = v.iter().fold(
+            (DVec2::INFINITY, DVec2::NEG_INFINITY, true),
+            |(lo, hi, finite), &q| (lo.min(q), hi.max(q), finite && q.is_finite()),
+        );
+        let reach = margin.max(0.0) + 1e-6;
+        if finite
+            && (p.x < lo.x - reach
+                || p.x > hi.x + reach
+                || p.y < lo.y - reach
+                || p.y > hi.y + reach)
+        {
+            return false;
+        }
         let mut inside = false;
         let mut near = false;
         for i in 0..v.len() {

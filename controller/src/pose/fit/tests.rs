@@ -182,3 +182,90 @@ proptest::proptest! {
         proptest::prop_assert_eq!(s1, s2);
     }
 }
+
+/// [`Occluder::covers`] as first written, every edge tested (the reference).
+fn covers_every_edge(oc: &Occluder, p: DVec2, margin: f64) -> bool {
+    let v = &oc.polygon_px;
+    if v.len() < 3 {
+        return false;
+    }
+    let mut inside = false;
+    let mut near = false;
+    for i in 0..v.len() {
+        let (a, b) = (v[i], v[(i + 1) % v.len()]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x) {
+            inside = !inside;
+        }
+        let ab = b - a;
+        let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+        near |= (a + ab * t).distance(p) < margin;
+    }
+    inside || near
+}
+
+proptest::proptest! {
+    /// The box test decides as the edge tests do: random polygons (convex or not, any
+    /// orientation), points inside, outside, on and just beyond the box and the margin,
+    /// margins of 0 (the cold start's) and the fit's.
+    #[test]
+    fn covers_with_the_box_test_is_covers_by_every_edge(
+        n in 3usize..9, seed in proptest::prelude::any::<u64>(),
+        px in -50.0f64..250.0, py in -50.0f64..250.0, margin_kind in 0usize..3,
+        snap in 0usize..5,
+    ) {
+        let mut s = seed;
+        let mut next = move || {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let oc = Occluder {
+            polygon_px: (0..n).map(|_| DVec2::new(200.0 * next(), 200.0 * next())).collect(),
+        };
+        let margin = [0.0, NEIGHBOUR_MARGIN_PX, 0.5][margin_kind];
+        // Points on the box's edges and just beyond the margin, where the test cuts.
+        let (lo, hi) = oc.polygon_px.iter().fold(
+            (DVec2::INFINITY, DVec2::NEG_INFINITY),
+            |(l, h), &q| (l.min(q), h.max(q)),
+        );
+        let p = match snap {
+            0 => DVec2::new(px, py),
+            1 => DVec2::new(lo.x - margin, py),
+            2 => DVec2::new(hi.x + margin + 1e-7, py),
+            3 => DVec2::new(px, lo.y - margin - 2e-6),
+            _ => DVec2::new(px, hi.y),
+        };
+        proptest::prop_assert_eq!(oc.covers(p, margin), covers_every_edge(&oc, p, margin));
+    }
+}
+
+#[test]
+fn covers_is_unchanged_for_points_and_polygons_that_are_not_finite() {
+    let square = Occluder {
+        polygon_px: vec![
+            DVec2::new(0.0, 0.0),
+            DVec2::new(10.0, 0.0),
+            DVec2::new(10.0, 10.0),
+            DVec2::new(0.0, 10.0),
+        ],
+    };
+    let mut nan_vertex = square.clone();
+    nan_vertex.polygon_px[2] = DVec2::new(f64::NAN, 10.0);
+    for oc in [&square, &nan_vertex] {
+        for p in [
+            DVec2::new(f64::INFINITY, 5.0),
+            DVec2::new(f64::NEG_INFINITY, 5.0),
+            DVec2::new(f64::NAN, 5.0),
+            DVec2::new(5.0, 5.0),
+            DVec2::new(-30.0, 5.0),
+            DVec2::new(25.0, 5.0),
+        ] {
+            for margin in [0.0, 3.0, f64::INFINITY] {
+                assert_eq!(
+                    oc.covers(p, margin),
+                    covers_every_edge(oc, p, margin),
+                    "{p} {margin}"
+                );
+            }
+        }
+    }
+}
