@@ -353,33 +353,54 @@ pub fn binarize_dark(grid: &Grid, threshold: u8, mask: &mut Vec<u8>) {
 }
 
 /// Edge pixels of a binary mask: set pixels with a 4-neighbour unset or outside the image.
-/// Returns a mask of the same size (1 = edge). A row at a time, without branches (a loop
-/// the compiler vectorises).
+/// Returns a mask of the same size (1 = edge).
 pub fn edges(mask: &[u8], width: usize, height: usize, out: &mut Vec<u8>) {
     out.clear();
     out.resize(width * height, 0);
-    let w = width;
-    for y in 0..height {
-        let row = &mask[y * w..(y + 1) * w];
+    cross_filter(
+        mask,
+        out,
+        width,
+        height,
+        |m| u8::from(m != 0),
+        |c, l, r, u, d| {
+            let inside = (l != 0) & (r != 0) & (u != 0) & (d != 0);
+            u8::from((c != 0) & !inside)
+        },
+    );
+}
+
+/// `out[i]` = `cell(c, l, r, u, d)` of each cell and its four neighbours in a `w × h`
+/// image, and `border(c)` on the image's border rows and columns (and everywhere when the
+/// image is too narrow for an inside). A row at a time without branches (a loop the
+/// compiler vectorises): the edges here and the erosion of [`super::tires`]' split.
+pub(crate) fn cross_filter<T: Copy, U>(
+    cells: &[T],
+    out: &mut [U],
+    w: usize,
+    h: usize,
+    border: impl Fn(T) -> U,
+    cell: impl Fn(T, T, T, T, T) -> U,
+) {
+    for y in 0..h {
+        let row = &cells[y * w..(y + 1) * w];
         let o = &mut out[y * w..(y + 1) * w];
-        if y == 0 || y + 1 == height || w < 3 {
-            // Every set pixel of a border row (or of a frame too narrow for an inside).
-            for (o, &m) in o.iter_mut().zip(row) {
-                *o = u8::from(m != 0);
+        if y == 0 || y + 1 == h || w < 3 {
+            for (o, &c) in o.iter_mut().zip(row) {
+                *o = border(c);
             }
             continue;
         }
-        let (up, down) = (&mask[(y - 1) * w..y * w], &mask[(y + 1) * w..(y + 2) * w]);
-        o[0] = u8::from(row[0] != 0);
-        o[w - 1] = u8::from(row[w - 1] != 0);
+        let (up, down) = (&cells[(y - 1) * w..y * w], &cells[(y + 1) * w..(y + 2) * w]);
+        o[0] = border(row[0]);
+        o[w - 1] = border(row[w - 1]);
         let inner = row[1..w - 1]
             .iter()
             .zip(&row[..w - 2])
             .zip(&row[2..])
             .zip(up[1..w - 1].iter().zip(&down[1..w - 1]));
         for (o, (((&c, &l), &r), (&u, &d))) in o[1..w - 1].iter_mut().zip(inner) {
-            let inside = (l != 0) & (r != 0) & (u != 0) & (d != 0);
-            *o = u8::from((c != 0) & !inside);
+            *o = cell(c, l, r, u, d);
         }
     }
 }

@@ -386,31 +386,16 @@ pub(crate) fn measure(
 }
 
 /// `out` = `cells` (a `w × h` box) eroded by the 4-neighbourhood: a cell stays set when it
-/// and its four neighbours are set, and no cell on the box's border stays. A row at a
-/// time without branches (a loop the compiler vectorises).
+/// and its four neighbours are set, and no cell on the box's border stays.
 fn erode(cells: &[bool], out: &mut [bool], w: usize, h: usize) {
-    for y in 0..h {
-        let o = &mut out[y * w..(y + 1) * w];
-        if y == 0 || y + 1 == h || w < 3 {
-            o.fill(false);
-            continue;
-        }
-        let (up, row, down) = (
-            &cells[(y - 1) * w..y * w],
-            &cells[y * w..(y + 1) * w],
-            &cells[(y + 1) * w..(y + 2) * w],
-        );
-        o[0] = false;
-        o[w - 1] = false;
-        let inner = row[1..w - 1]
-            .iter()
-            .zip(&row[..w - 2])
-            .zip(&row[2..])
-            .zip(up[1..w - 1].iter().zip(&down[1..w - 1]));
-        for (o, (((&c, &l), &r), (&u, &d))) in o[1..w - 1].iter_mut().zip(inner) {
-            *o = c & l & r & u & d;
-        }
-    }
+    super::binary::cross_filter(
+        cells,
+        out,
+        w,
+        h,
+        |_| false,
+        |c, l, r, u, d| c & l & r & u & d,
+    );
 }
 
 /// Settings of [`split`].
