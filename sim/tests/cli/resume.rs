@@ -279,11 +279,6 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "the write error fails the dataset");
-    assert!(
-        err.contains("train_pbr/000000/rgb/000000.png: File too large")
-            || err.contains("train_pbr/000000/rgb/000001.png: File too large"),
-        "the first frame's error: {err}"
-    );
     assert_eq!(err.matches("File too large").count(), 1, "one error: {err}");
     let rendered: u32 = err
         .split("after ")
@@ -294,6 +289,19 @@ fn dataset_stops_at_the_first_write_error_without_partial_files() {
     // Two writing, two labelling, two queued, one rendering: at most seven more rendered
     // after the failure.
     assert!(rendered <= 8, "stopped early: {rendered} of 40 rendered");
+    // The error is the first write that failed: an RGB frame among those rendered. Which
+    // one comes first is the two worker processes' and their I/O threads' scheduling
+    // (frames are written as they complete; a loaded machine has written frame 3 first).
+    let failed: u32 = err
+        .split("train_pbr/000000/rgb/")
+        .nth(1)
+        .and_then(|t| t.get(..6))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("an RGB frame's write error in {err:?}"));
+    assert!(
+        failed < rendered && err.contains(&format!("{failed:06}.png: File too large")),
+        "the first failing frame ({failed}) is one rendered this run ({rendered}): {err}"
+    );
     assert!(partial_files(&out).is_empty(), "{:?}", partial_files(&out));
     let pngs = std::fs::read_dir(out.join("train_pbr/000000/rgb"))
         .expect("ls")
