@@ -133,17 +133,45 @@ pub fn close(grid: &mut Grid, radius: usize, tmp: &mut Vec<u8>) {
     if radius == 0 || grid.width == 0 || grid.height == 0 {
         return;
     }
-    filter(grid, radius, tmp, u8::max);
-    filter(grid, radius, tmp, u8::min);
+    let (w, h) = (grid.width, grid.height);
+    for op in [u8::max, u8::min] {
+        rows_into(&grid.data, w, h, radius, tmp, op);
+        columns_into(tmp, w, h, radius, &mut grid.data, op);
+    }
 }
 
-/// Separable running max or min over a (2r+1)² square, clamped at the borders.
-fn filter<F: Fn(u8, u8) -> u8 + Copy>(grid: &mut Grid, r: usize, tmp: &mut Vec<u8>, op: F) {
-    let (w, h) = (grid.width, grid.height);
+/// [`close`] of `src` into `dst` (its allocation reused), `src` kept: the first pass
+/// reads `src` and writes every cell of `dst`, so no copy is made first.
+pub fn close_into(src: &Grid, dst: &mut Grid, radius: usize, tmp: &mut Vec<u8>) {
+    let (w, h) = (src.width, src.height);
+    dst.width = w;
+    dst.height = h;
+    dst.scale = src.scale;
+    if radius == 0 || w == 0 || h == 0 {
+        dst.data.clone_from(&src.data);
+        return;
+    }
+    dst.data.resize(w * h, 0);
+    rows_into(&src.data, w, h, radius, tmp, u8::max);
+    columns_into(tmp, w, h, radius, &mut dst.data, u8::max);
+    rows_into(&dst.data, w, h, radius, tmp, u8::min);
+    columns_into(tmp, w, h, radius, &mut dst.data, u8::min);
+}
+
+/// The separable running max or min over a (2r+1)² square, clamped at the borders: its
+/// horizontal pass, `src` (`w × h`) into `tmp`.
+fn rows_into<F: Fn(u8, u8) -> u8 + Copy>(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    tmp: &mut Vec<u8>,
+    op: F,
+) {
     tmp.clear();
     tmp.resize(w * h, 0);
     for y in 0..h {
-        let row = &grid.data[y * w..(y + 1) * w];
+        let row = &src[y * w..(y + 1) * w];
         let out = &mut tmp[y * w..(y + 1) * w];
         out.copy_from_slice(row);
         for d in 1..=r.min(w.saturating_sub(1)) {
@@ -155,10 +183,21 @@ fn filter<F: Fn(u8, u8) -> u8 + Copy>(grid: &mut Grid, r: usize, tmp: &mut Vec<u
             }
         }
     }
+}
+
+/// Its vertical pass, `tmp` into every cell of `dst`.
+fn columns_into<F: Fn(u8, u8) -> u8 + Copy>(
+    tmp: &[u8],
+    w: usize,
+    h: usize,
+    r: usize,
+    dst: &mut [u8],
+    op: F,
+) {
     for y in 0..h {
         let lo = y.saturating_sub(r);
         let hi = (y + r).min(h - 1);
-        let out = &mut grid.data[y * w..(y + 1) * w];
+        let out = &mut dst[y * w..(y + 1) * w];
         out.copy_from_slice(&tmp[y * w..(y + 1) * w]);
         for yy in lo..=hi {
             let src = &tmp[yy * w..(yy + 1) * w];
@@ -445,8 +484,13 @@ mod tests {
             let data: Vec<u8> = (0..w * h).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); (s >> 56) as u8 }).collect();
             let mut g = Grid { width: w, height: h, scale: 1, data };
             let want = if r == 0 { g.data.clone() } else { naive_close(&g, r) };
+            // Into another grid of stale contents and size: the same cells.
+            let mut into = Grid { width: 3, height: 2, scale: 7, data: vec![99; 6] };
+            close_into(&g, &mut into, r, &mut Vec::new());
             close(&mut g, r, &mut Vec::new());
-            prop_assert_eq!(g.data, want);
+            prop_assert_eq!(&g.data, &want);
+            prop_assert_eq!((into.width, into.height, into.scale), (w, h, 1));
+            prop_assert_eq!(into.data, want);
         }
 
         #[test]

@@ -107,8 +107,12 @@ impl TireDetector {
             )));
         }
         binary::decimate_gray(frame, s, &mut self.raw);
-        self.grid.clone_from(&self.raw);
-        binary::close(&mut self.grid, cfg.closing_radius as usize, &mut self.tmp);
+        binary::close_into(
+            &self.raw,
+            &mut self.grid,
+            cfg.closing_radius as usize,
+            &mut self.tmp,
+        );
         let hist = binary::histogram(&self.grid.data);
         let two = binary::levels_from_histogram(&hist);
         // Otsu with a third, mid-grey population (the chaser's gripper beside the tires):
